@@ -1,0 +1,1 @@
+"""Batch (in-process) scenario runner."""

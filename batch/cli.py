@@ -1,0 +1,60 @@
+"""``auv-sim SCENARIO``: run a scenario in-process, print a summary, save histories and plots."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from vehicle.config import ConfigError
+
+from .scenario import load_scenario
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="auv-sim", description=__doc__)
+    ap.add_argument("scenario", type=Path, help="scenario YAML (configs/scenarios/...)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default runs/<scenario name>)")
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    args = ap.parse_args(argv)
+    con = Console()
+    try:
+        sc = load_scenario(args.scenario)
+    except ConfigError as exc:
+        con.print(f"[red]config error:[/red] {exc}")
+        return 2
+    from .run import run_scenario, summary  # after config validation: numba import is slow
+
+    con.print(f"[bold]{sc.name}[/bold]: {sc.description}")
+    with Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                  TimeRemainingColumn(), console=con, transient=True) as prog:
+        task = prog.add_task("sim", total=sc.duration)
+        res = run_scenario(sc, progress=lambda t: prog.update(task, completed=t))
+    summ = summary(sc, res)
+    table = Table(title=f"{sc.name} summary")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for k, v in summ.items():
+        table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    con.print(table)
+    out = args.out or Path("runs") / sc.name
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summ, indent=2))
+    np.savez_compressed(out / "history.npz", t=res.t, position=res.position, euler=res.euler,
+                        quaternion=res.quaternion, nu=res.nu, thrust=res.thrust, tau=res.tau,
+                        u=res.u, b=res.b)
+    if not args.no_plots:
+        from .plots import plot_run
+        plot_run(res, out, sc.name)
+    con.print(f"wrote {out}/ (summary.json, history.npz{'' if args.no_plots else ', run.png'})")
+    return 0 if summ["finite"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Scenario files (configs/scenarios/*.yaml): what to simulate, loaded and validated in one go.
+
+Paths inside a scenario (vehicle, sensors) are relative to the scenario file.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plant_sim.current import CurrentConfig
+from plant_sim.plant import ACTUATORS
+from vehicle.config import ConfigError, Section, load_yaml
+from vehicle.model import VehicleParams, load_vehicle
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    path: Path
+    vehicle: VehicleParams
+    sensors: Section | None
+    seed: int
+    duration: float            # s
+    dt: float                  # s, plant step
+    actuator: str
+    current: CurrentConfig
+    position0: np.ndarray      # m NED
+    euler0: np.ndarray         # rad
+    nu0: np.ndarray
+    command: np.ndarray        # constant command (thrusters N, or tau for the ideal actuator)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    path = Path(path)
+    top = Section(load_yaml(path), path.name)
+    base = path.parent
+    vehicle = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"))
+    sensors = None
+    if top.has("sensors"):
+        spath = _rel(base, top.string("sensors"), top, "sensors")
+        sensors = Section(load_yaml(spath), spath.name)
+    plant = top.section("plant", default={})
+    actuator = plant.string("actuator", default="thrusters", choices=ACTUATORS)
+    current = CurrentConfig.from_section(top.section("current", default={}))
+    init = top.section("initial", default={})
+    cmd = top.section("command", default={})
+    n_u = 6 if actuator == "ideal" else vehicle.thrusters.n
+    key = "tau" if actuator == "ideal" else "thrust"
+    command = cmd.vector(key, n_u, "N" if key == "thrust" else "N, N m", default=[0.0] * n_u)
+    for other in cmd.data:
+        if other != key:
+            raise cmd.error(str(other), f"with actuator '{actuator}' the command is '{key}'")
+    return Scenario(
+        name=top.string("name", default=path.stem),
+        description=top.string("description", default=""),
+        path=path, vehicle=vehicle, sensors=sensors,
+        seed=top.integer("seed", default=0, lo=0),
+        duration=top.number("duration", "s", positive=True),
+        dt=plant.number("dt", "s", default=0.005, positive=True, hi=0.1),
+        actuator=actuator, current=current,
+        position0=init.vector("position", 3, "m", default=[0.0, 0.0, 0.0]),
+        euler0=np.radians(init.vector("euler_deg", 3, "deg", default=[0.0, 0.0, 0.0])),
+        nu0=init.vector("nu", 6, "m/s, rad/s", default=[0.0] * 6),
+        command=command)
+
+
+def _rel(base: Path, name: str, sec: Section, key: str) -> Path:
+    p = (base / name).resolve()
+    if not p.is_file():
+        raise sec.error(key, f"file not found: {p}")
+    return p

@@ -1,0 +1,1 @@
+"""Ground station: live telemetry, mission upload, logs and plots (to come)."""

@@ -1,0 +1,57 @@
+"""Ocean current: the Gauss-Markov bias b of eq 2.16 and an optional constant current velocity."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle.config import Section
+from vehicle.processes import GaussMarkov
+
+
+@dataclass(frozen=True)
+class CurrentConfig:
+    T: np.ndarray            # s, time constants of eq 2.16 (6)
+    B: np.ndarray            # noise gains of eq 2.16 (6); stationary sigma = B sqrt(T/2)
+    b0: np.ndarray           # initial bias (N, N m)
+    b_max: np.ndarray        # clamp |b_i| <= b_max_i
+    velocity_ned: np.ndarray # m/s, constant current velocity in NED (Fossen relative-velocity form)
+
+    @classmethod
+    def none(cls) -> "CurrentConfig":
+        z = np.zeros(6)
+        return cls(np.ones(6), z, z, np.full(6, np.inf), np.zeros(3))
+
+    @classmethod
+    def from_section(cls, sec: Section) -> "CurrentConfig":
+        gm = sec.section("gauss_markov", default={})
+        T = gm.vector("T", 6, "s", default=[100.0] * 6)
+        if np.any(T <= 0):
+            raise gm.error("T", "time constants must be > 0 s")
+        B = gm.vector("B", 6, default=[0.0] * 6)
+        if np.any(B < 0):
+            raise gm.error("B", "noise gains must be >= 0")
+        b0 = gm.vector("b0", 6, "N, N m", default=[0.0] * 6)
+        b_max = gm.vector("b_max", 6, "N, N m", default=[1e9] * 6)
+        if np.any(b_max < 0):
+            raise gm.error("b_max", "clamps must be >= 0")
+        vel = sec.vector("velocity_ned", 3, "m/s", default=[0.0, 0.0, 0.0])
+        return cls(T, B, b0, b_max, vel)
+
+
+class OceanCurrent:
+    """Holds the current bias process; ``step(h)`` advances it and returns b."""
+
+    def __init__(self, cfg: CurrentConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.velocity_ned = cfg.velocity_ned.copy()
+        self._gm = GaussMarkov(cfg.T, cfg.B, rng, b0=cfg.b0, b_max=cfg.b_max)
+
+    @property
+    def b(self) -> np.ndarray:
+        return self._gm.b
+
+    def step(self, h: float) -> np.ndarray:
+        if not np.any(self.cfg.B):
+            return self._gm.b
+        return self._gm.step(h)

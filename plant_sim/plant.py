@@ -1,0 +1,75 @@
+"""The plant: the "true" vehicle, its actuators and the ocean, advanced in fixed RK4 steps.
+
+Pure core: no clock, no I/O. ``step(u)`` advances one step of ``dt`` with the command ``u``
+held (zero-order hold): thruster force commands (N, one per thruster) for
+``actuator="thrusters"`` or a 6-DOF generalised force for ``actuator="ideal"``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vehicle.kinematics import quat_from_euler, quat_to_euler
+from vehicle.messages import PlantState
+from vehicle.model import VehicleModel
+
+from .current import CurrentConfig, OceanCurrent
+from .integrator import applied_tau, rk4_step
+
+ACTUATORS = ("thrusters", "ideal")
+
+
+class Plant:
+    def __init__(self, model: VehicleModel, dt: float = 0.005, actuator: str = "thrusters",
+                 current: CurrentConfig | None = None, seed: int = 0) -> None:
+        if not dt > 0:
+            raise ValueError(f"plant dt must be > 0 s, got {dt}")
+        if actuator not in ACTUATORS:
+            raise ValueError(f"actuator must be one of {ACTUATORS}, got {actuator!r}")
+        self.model = model
+        self.dt = float(dt)
+        self.actuator = actuator
+        self.ideal = actuator == "ideal"
+        thr = model.params.thrusters
+        self.n_u = 6 if self.ideal else thr.n
+        self._B_T = np.ascontiguousarray(thr.B_T)
+        self._f_min, self._f_max, self._T_lag = thr.f_min, thr.f_max, thr.time_constant
+        self.current = OceanCurrent(current or CurrentConfig.none(), np.random.default_rng(seed))
+        self._n_thr = 0 if self.ideal else thr.n
+        self.reset()
+
+    def reset(self, position=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0), nu=(0.0,) * 6,
+              t: float = 0.0) -> None:
+        x = np.zeros(13 + self._n_thr)
+        x[0:3] = position
+        x[3:7] = quat_from_euler(np.asarray(euler, dtype=float))
+        x[7:13] = nu
+        self.x = x
+        self._t0 = float(t)
+        self._k = 0
+        self.t = self._t0
+        self._u = np.zeros(self.n_u)
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance one step of dt with command u held (read the truth from ``state``)."""
+        if type(u) is not np.ndarray or u.dtype != np.float64:
+            u = np.asarray(u, dtype=float)
+        if u.shape != (self.n_u,):
+            raise ValueError(f"command must have {self.n_u} elements, got shape {u.shape}")
+        m = self.model
+        b = self.current.b
+        self.x = rk4_step(self.x, self.dt, u, self.ideal, self._B_T, self._f_min, self._f_max,
+                          self._T_lag, b, self.current.velocity_ned,
+                          m.M_inv, m.M_RB, m.M_A, m.params.D_derivs, m.WB, m.rW)
+        self._u = u                                    # (rk4_step rejected a non-finite u)
+        self.current.step(self.dt)
+        self._k += 1
+        self.t = self._t0 + self._k * self.dt     # no accumulated round-off
+
+    @property
+    def state(self) -> PlantState:
+        x = self.x
+        q = x[3:7].copy()
+        tau = applied_tau(x, self._u, self.ideal, self._B_T, self._f_min, self._f_max, self._T_lag)
+        return PlantState(t=self.t, position=x[0:3].copy(), quaternion=q, euler=quat_to_euler(q),
+                          nu=x[7:13].copy(), thrust=x[13:].copy(), tau=tau,
+                          b=self.current.b.copy())

@@ -1,0 +1,98 @@
+"""In-process simulation loop: plant + a command source + sensors, returning time histories.
+
+No clock and no I/O: used by the tests, the batch scenario runner and the demo command.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Union
+
+import numpy as np
+
+from sensors.base import PeriodicSensor
+from vehicle.messages import PlantState, SensorSample
+
+from .plant import Plant
+
+Command = Union[np.ndarray, Callable[[float, PlantState], np.ndarray]]
+
+
+@dataclass
+class SimResult:
+    t: np.ndarray              # (N,) s
+    position: np.ndarray       # (N, 3) m NED
+    quaternion: np.ndarray     # (N, 4)
+    euler: np.ndarray          # (N, 3) rad
+    nu: np.ndarray             # (N, 6)
+    thrust: np.ndarray         # (N, n_thr) N, actual thruster forces (lagged, saturated)
+    tau: np.ndarray            # (N, 6) applied generalised force
+    u: np.ndarray              # (N, n_u) command held during the step that ends at t
+    b: np.ndarray              # (N, 6) current bias
+    samples: dict[str, list[SensorSample]] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+    @property
+    def eta(self) -> np.ndarray:
+        return np.hstack([self.position, self.euler])
+
+
+def euler_from_quaternions(q: np.ndarray) -> np.ndarray:
+    """Vectorised ZYX Euler angles of an (N, 4) array of unit quaternions."""
+    q0, q1, q2, q3 = q.T
+    phi = np.arctan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 ** 2 + q2 ** 2))
+    theta = np.arcsin(np.clip(2 * (q0 * q2 - q1 * q3), -1.0, 1.0))
+    psi = np.arctan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 ** 2 + q3 ** 2))
+    return np.column_stack([phi, theta, psi])
+
+
+def simulate(plant: Plant, duration: float, command: Command,
+             sensors: dict[str, PeriodicSensor] | None = None, control_dt: float | None = None,
+             progress: Callable[[float], None] | None = None) -> SimResult:
+    """Run the plant for ``duration`` seconds from its current state.
+
+    ``command`` is a constant command array or ``f(t, truth) -> u``; it is evaluated every
+    ``control_dt`` seconds (default: every plant step) and held in between (zero-order hold).
+    Row 0 of the result is the initial state; ``u[k]`` is the command applied on (t[k-1], t[k]].
+    """
+    sensors = sensors or {}
+    n = int(round(duration / plant.dt))
+    if n < 1:
+        raise ValueError(f"duration {duration} s is shorter than one plant step ({plant.dt} s)")
+    every = 1 if control_dt is None else max(1, int(round(control_dt / plant.dt)))
+    X = np.empty((n + 1, plant.x.size))
+    U = np.zeros((n + 1, plant.n_u))
+    Bs = np.empty((n + 1, 6))
+    T = np.empty(n + 1)
+    T[0] = plant.t
+    X[0], Bs[0] = plant.x, plant.current.b
+    samples: dict[str, list[SensorSample]] = {k: [] for k in sensors}
+    const = None if callable(command) else np.asarray(command, dtype=float)
+    u = const
+    next_sensor = min((s.next_event for s in sensors.values()), default=np.inf)
+    report_every = max(1, n // 200)
+    wall0 = time.perf_counter()
+    for k in range(n):
+        if const is None and k % every == 0:
+            u = np.asarray(command(plant.t, plant.state), dtype=float)
+        plant.step(u)
+        T[k + 1], X[k + 1], U[k + 1], Bs[k + 1] = plant.t, plant.x, u, plant.current.b
+        if plant.t + 1e-9 >= next_sensor:
+            truth = plant.state
+            for name, s in sensors.items():
+                samples[name].extend(s.poll(truth))
+            next_sensor = min(s.next_event for s in sensors.values())
+        if progress is not None and (k % report_every == 0 or k == n - 1):
+            progress(plant.t)
+    wall = time.perf_counter() - wall0
+    quat = X[:, 3:7]
+    thrust = X[:, 13:]
+    if plant.ideal:
+        tau = U.copy()
+    elif plant.model.params.thrusters.time_constant > 0:
+        tau = thrust @ plant.model.params.thrusters.B_T.T
+    else:
+        tau = plant.model.params.thrusters.saturate(U) @ plant.model.params.thrusters.B_T.T
+    return SimResult(t=T, position=X[:, 0:3], quaternion=quat, euler=euler_from_quaternions(quat),
+                     nu=X[:, 7:13], thrust=thrust, tau=tau, u=U, b=Bs, samples=samples,
+                     wall_time_s=wall)

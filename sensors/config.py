@@ -1,0 +1,61 @@
+"""Build the sensor suite from a YAML file (see configs/sensors/default.yaml)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vehicle.config import Section, load_yaml
+
+from .base import PeriodicSensor
+from .beacon import Beacon
+from .depth import DepthSensor
+from .ins import ChannelNoise, Ins
+
+# fixed stream keys, so adding a sensor never changes another sensor's random numbers
+_STREAM = {"ins": 1, "depth": 2, "beacon": 3}
+
+
+def load_sensor_config(path: str | Path) -> Section:
+    path = Path(path)
+    return Section(load_yaml(path), path.name)
+
+
+def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
+    """Sensors keyed by kind; each gets its own Generator seeded by (seed, stream)."""
+    out: dict[str, PeriodicSensor] = {}
+    for kind in cfg.data:
+        if kind not in _STREAM:
+            raise cfg.error(str(kind), f"unknown sensor (expected one of {', '.join(_STREAM)})")
+    for kind, stream in _STREAM.items():
+        if not cfg.has(kind):
+            continue
+        s = cfg.section(kind)
+        if not s.boolean("enabled", default=True):
+            continue
+        rng = np.random.default_rng([seed, stream])
+        rate = s.number("rate", "Hz", positive=True)
+        dropout = s.number("dropout", "probability", default=0.0, lo=0.0, hi=0.999)
+        if kind == "ins":
+            ch = [_channel(s.section(name)) for name in ("attitude", "gyro", "velocity")]
+            out[kind] = Ins(rng, rate, *ch, latency=s.number("latency", "s", default=0.0, nonneg=True),
+                            dropout=dropout)
+        elif kind == "depth":
+            out[kind] = DepthSensor(rng, rate, s.number("noise_sigma", "m", nonneg=True),
+                                    s.number("latency", "s", default=0.0, nonneg=True), dropout)
+        else:
+            out[kind] = Beacon(
+                rng, rate, position=s.vector("position", 3, "m"),
+                sound_speed=s.number("sound_speed", "m/s", positive=True),
+                processing_delay=s.number("processing_delay", "s", nonneg=True),
+                dropout=dropout,
+                outlier_probability=s.number("outlier_probability", "probability", lo=0.0, hi=0.999),
+                outlier_sigma=s.number("outlier_sigma", "m", nonneg=True),
+                noise_sigma=s.number("noise_sigma", "m", nonneg=True),
+                noise_per_meter=s.number("noise_per_meter", "m/m", nonneg=True))
+    return out
+
+
+def _channel(s: Section) -> ChannelNoise:
+    return ChannelNoise(s.number("noise_sigma", nonneg=True), s.number("bias_sigma", nonneg=True),
+                        s.number("bias_T", "s", positive=True))

@@ -1,0 +1,22 @@
+"""Pressure depth sensor: depth = z + white noise (default sigma 0.05 m at 10 Hz)."""
+from __future__ import annotations
+
+import numpy as np
+
+from vehicle.messages import DepthSample, PlantState
+
+from .base import PeriodicSensor
+
+
+class DepthSensor(PeriodicSensor):
+    kind = "depth"
+
+    def __init__(self, rng: np.random.Generator, rate_hz: float = 10.0, noise_sigma: float = 0.05,
+                 latency: float = 0.0, dropout: float = 0.0) -> None:
+        super().__init__(rate_hz, rng, dropout)
+        self.noise_sigma = float(noise_sigma)
+        self.latency = float(latency)
+
+    def measure(self, truth: PlantState) -> DepthSample:
+        z = truth.position[2] + self.noise_sigma * self.rng.standard_normal()
+        return DepthSample(t_meas=truth.t, t_avail=truth.t + self.latency, depth=float(z))

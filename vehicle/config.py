@@ -1,0 +1,152 @@
+"""Loading and validating YAML configuration files.
+
+Every problem is reported as one ``ConfigError`` line that names the file and the
+dotted key, e.g. ``mares.yaml: drag.X_uu: expected a number (kg/m), got 'fast'``.
+Nothing is half-applied: a loader either returns a complete object or raises.
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads YAML 1.2 floats such as ``1e2`` and ``-1.16e2``.
+
+    Plain PyYAML (YAML 1.1) reads those as strings, a trap in files full of table values.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?
+                |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                |[-+]?\.(?:inf|Inf|INF)
+                |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+class ConfigError(ValueError):
+    """A configuration file is missing a key or has a value of the wrong kind."""
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping from ``path``; a clear ConfigError for anything else."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{p}: not valid YAML{where}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a mapping at the top level")
+    return data
+
+
+class Section:
+    """A view of a config mapping that knows its file and key path for error messages."""
+
+    def __init__(self, data: Mapping[str, Any], source: str, path: str = "") -> None:
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{source}: {path or '<top>'}: expected a mapping, got {_show(data)}")
+        self.data = data
+        self.source = source
+        self.path = path
+
+    def _key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, msg: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {self._key(key)}: {msg}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        if key not in self.data:
+            if default is ...:
+                raise self.error(key, "missing key")
+            return default
+        return self.data[key]
+
+    def section(self, key: str, default: Any = ...) -> "Section":
+        value = self.raw(key, {} if default is not ... else default)
+        if not isinstance(value, Mapping):
+            raise self.error(key, f"expected a mapping, got {_show(value)}")
+        return Section(value, self.source, self._key(key))
+
+    def number(self, key: str, unit: str = "", default: Any = ..., *,
+               positive: bool = False, nonneg: bool = False,
+               lo: float | None = None, hi: float | None = None) -> float:
+        value = self.raw(key, default)
+        unit_s = f" ({unit})" if unit else ""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"expected a number{unit_s}, got {_show(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.error(key, f"expected a finite number{unit_s}, got {value!r}")
+        if positive and x <= 0:
+            raise self.error(key, f"must be > 0{unit_s}, got {x:g}")
+        if nonneg and x < 0:
+            raise self.error(key, f"must be >= 0{unit_s}, got {x:g}")
+        if lo is not None and x < lo:
+            raise self.error(key, f"must be >= {lo:g}{unit_s}, got {x:g}")
+        if hi is not None and x > hi:
+            raise self.error(key, f"must be <= {hi:g}{unit_s}, got {x:g}")
+        return x
+
+    def integer(self, key: str, default: Any = ..., *, lo: int | None = None) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"expected an integer, got {_show(value)}")
+        if lo is not None and value < lo:
+            raise self.error(key, f"must be >= {lo}, got {value}")
+        return int(value)
+
+    def vector(self, key: str, n: int, unit: str = "", default: Any = ...) -> np.ndarray:
+        value = self.raw(key, default)
+        unit_s = f" ({unit})" if unit else ""
+        if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != n:
+            raise self.error(key, f"expected a list of {n} numbers{unit_s}, got {_show(value)}")
+        out = np.empty(n)
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise self.error(key, f"element {i}: expected a finite number{unit_s}, got {_show(v)}")
+            out[i] = float(v)
+        return out
+
+    def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {_show(value)}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"must be one of {', '.join(choices)}; got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"expected true or false, got {_show(value)}")
+        return value
+
+    def items(self, key: str, default: Any = ...) -> list["Section"]:
+        value = self.raw(key, default)
+        if not isinstance(value, Sequence) or isinstance(value, str):
+            raise self.error(key, f"expected a list, got {_show(value)}")
+        return [Section(v, self.source, f"{self._key(key)}[{i}]") for i, v in enumerate(value)]
+
+
+def _show(value: Any) -> str:
+    s = repr(value)
+    return s if len(s) <= 40 else s[:37] + "..."

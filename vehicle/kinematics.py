@@ -1,0 +1,143 @@
+"""Rigid-body kinematics: Euler-angle transforms (eqs 2.2-2.5) and unit quaternions.
+
+Euler angles are ZYX (roll phi, pitch theta, yaw psi), Fossen's convention. Quaternions
+are scalar-first ``[q0, q1, q2, q3]`` and rotate body vectors into NED: ``v_n = R(q) v_b``.
+The functions are compiled with numba (the plant calls them thousands of times a second);
+they take and return plain numpy float arrays.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def S(lam: np.ndarray) -> np.ndarray:
+    """Skew-symmetric cross-product matrix S(lambda), eq 2.9: S(a) b = a x b."""
+    out = np.zeros((3, 3))
+    out[0, 1], out[0, 2] = -lam[2], lam[1]
+    out[1, 0], out[1, 2] = lam[2], -lam[0]
+    out[2, 0], out[2, 1] = -lam[1], lam[0]
+    return out
+
+
+@njit(cache=True)
+def J1(eta2: np.ndarray) -> np.ndarray:
+    """Linear-velocity transform body -> NED, eq 2.3 (a rotation matrix)."""
+    cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
+    ct, st = math.cos(eta2[1]), math.sin(eta2[1])
+    cp, sp = math.cos(eta2[2]), math.sin(eta2[2])
+    out = np.empty((3, 3))
+    out[0, 0], out[0, 1], out[0, 2] = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    out[1, 0], out[1, 1], out[1, 2] = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
+    out[2, 0], out[2, 1], out[2, 2] = -st, ct * sf, cf * ct
+    return out
+
+
+@njit(cache=True)
+def J2(eta2: np.ndarray) -> np.ndarray:
+    """Angular-velocity transform body rates -> Euler rates, eq 2.5.
+
+    Erratum: the printed last row ``[0, cphi/ctheta, cphi/ctheta]`` is corrected to
+    ``[0, sphi/ctheta, cphi/ctheta]``. Singular at theta = +-pi/2.
+    """
+    cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
+    ct, tt = math.cos(eta2[1]), math.tan(eta2[1])
+    out = np.empty((3, 3))
+    out[0, 0], out[0, 1], out[0, 2] = 1.0, sf * tt, cf * tt
+    out[1, 0], out[1, 1], out[1, 2] = 0.0, cf, -sf
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, sf / ct, cf / ct
+    return out
+
+
+@njit(cache=True)
+def J2_inv(eta2: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of J2 (Euler rates -> body rates); defined for every angle."""
+    cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
+    ct, st = math.cos(eta2[1]), math.sin(eta2[1])
+    out = np.empty((3, 3))
+    out[0, 0], out[0, 1], out[0, 2] = 1.0, 0.0, -st
+    out[1, 0], out[1, 1], out[1, 2] = 0.0, cf, ct * sf
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, -sf, ct * cf
+    return out
+
+
+@njit(cache=True)
+def J(eta: np.ndarray) -> np.ndarray:
+    """Full kinematic transform eta_dot = J(eta) nu (eq 2.14; eq 4.3 with the missing nu)."""
+    out = np.zeros((6, 6))
+    out[:3, :3] = J1(eta[3:6])
+    out[3:, 3:] = J2(eta[3:6])
+    return out
+
+
+@njit(cache=True)
+def J_inv(eta: np.ndarray) -> np.ndarray:
+    """Inverse of J(eta): J1 transposed and the closed-form inverse of J2."""
+    out = np.zeros((6, 6))
+    out[:3, :3] = J1(eta[3:6]).T
+    out[3:, 3:] = J2_inv(eta[3:6])
+    return out
+
+
+@njit(cache=True)
+def quat_from_euler(eta2: np.ndarray) -> np.ndarray:
+    """Unit quaternion of the ZYX Euler angles (phi, theta, psi)."""
+    cf, sf = math.cos(0.5 * eta2[0]), math.sin(0.5 * eta2[0])
+    ct, st = math.cos(0.5 * eta2[1]), math.sin(0.5 * eta2[1])
+    cp, sp = math.cos(0.5 * eta2[2]), math.sin(0.5 * eta2[2])
+    out = np.empty(4)
+    out[0] = cf * ct * cp + sf * st * sp
+    out[1] = sf * ct * cp - cf * st * sp
+    out[2] = cf * st * cp + sf * ct * sp
+    out[3] = cf * ct * sp - sf * st * cp
+    return out
+
+
+@njit(cache=True)
+def quat_to_R(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix body -> NED of a unit quaternion (equals J1 of its Euler angles)."""
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    out = np.empty((3, 3))
+    out[0, 0] = 1 - 2 * (q2 * q2 + q3 * q3)
+    out[0, 1] = 2 * (q1 * q2 - q0 * q3)
+    out[0, 2] = 2 * (q1 * q3 + q0 * q2)
+    out[1, 0] = 2 * (q1 * q2 + q0 * q3)
+    out[1, 1] = 1 - 2 * (q1 * q1 + q3 * q3)
+    out[1, 2] = 2 * (q2 * q3 - q0 * q1)
+    out[2, 0] = 2 * (q1 * q3 - q0 * q2)
+    out[2, 1] = 2 * (q2 * q3 + q0 * q1)
+    out[2, 2] = 1 - 2 * (q1 * q1 + q2 * q2)
+    return out
+
+
+@njit(cache=True)
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (phi, theta, psi) of a unit quaternion; theta in [-pi/2, pi/2]."""
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    out = np.empty(3)
+    out[0] = math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))
+    s = 2 * (q0 * q2 - q1 * q3)
+    out[1] = math.asin(max(-1.0, min(1.0, s)))
+    out[2] = math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))
+    return out
+
+
+@njit(cache=True)
+def quat_dot(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Quaternion kinematics q_dot = 1/2 q (x) [0, omega] for body rates omega."""
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    p, r_q, r = omega[0], omega[1], omega[2]
+    out = np.empty(4)
+    out[0] = 0.5 * (-q1 * p - q2 * r_q - q3 * r)
+    out[1] = 0.5 * (q0 * p - q3 * r_q + q2 * r)
+    out[2] = 0.5 * (q3 * p + q0 * r_q - q1 * r)
+    out[3] = 0.5 * (-q2 * p + q1 * r_q + q0 * r)
+    return out
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angle(s) to (-pi, pi]."""
+    return np.arctan2(np.sin(a), np.cos(a))
