@@ -3,6 +3,10 @@
 State layout x = [p_n (3, m, NED), q (4, unit quaternion body->NED), nu (6, body), f (n_thr, N)].
 The attitude is a quaternion, so the plant never meets the Euler singularity at theta = +-90deg.
 Inputs are held constant over a step (zero-order hold); the bias b and the current are too.
+
+The constant parameters travel as one packed float array ``P`` (see ``pack_params``): a
+compiled function's call overhead grows with its argument count, and the plant is called
+200 times per simulated second.
 """
 from __future__ import annotations
 
@@ -11,56 +15,79 @@ from numba import njit
 
 from vehicle.dynamics import body_accel, matvec
 from vehicle.kinematics import J2, quat_dot, quat_to_euler, quat_to_R
+from vehicle.model import VehicleModel
+
+# P layout: M_inv(36) M_RB(36) M_A(36) D_derivs(36) WB(1) rW(3) ideal(1) f_min f_max T_lag(3) n_thr(1) B_T(6*n)
+_HDR = 36 * 4 + 1 + 3 + 1 + 3 + 1
+
+
+def pack_params(model: VehicleModel, ideal: bool) -> np.ndarray:
+    thr = model.params.thrusters
+    B_T = np.zeros((6, 0)) if ideal else thr.B_T
+    return np.concatenate([
+        model.M_inv.ravel(), model.M_RB.ravel(), model.M_A.ravel(), model.params.D_derivs.ravel(),
+        [model.WB], model.rW, [1.0 if ideal else 0.0], [thr.f_min, thr.f_max, thr.time_constant],
+        [float(B_T.shape[1])], B_T.ravel(),
+    ])
 
 
 @njit(cache=True)
-def applied_tau(x: np.ndarray, u: np.ndarray, ideal: bool, B_T: np.ndarray, f_min: float,
-                f_max: float, T_lag: float) -> np.ndarray:
+def _sat(u, f_min, f_max):
+    return np.minimum(np.maximum(u, f_min), f_max)
+
+
+@njit(cache=True)
+def applied_tau(x: np.ndarray, u: np.ndarray, P: np.ndarray) -> np.ndarray:
     """Generalised force of the actuators: tau = u (ideal 6-DOF) or B_T f (thrusters)."""
-    if ideal:
+    if P[148] != 0.0:
         return u.copy()
+    f_min, f_max, T_lag = P[149], P[150], P[151]
+    n = int(P[152])
+    B_T = P[_HDR:_HDR + 6 * n].reshape((6, n))
     if T_lag > 0.0:
         return matvec(B_T, x[13:])
-    return matvec(B_T, np.minimum(np.maximum(u, f_min), f_max))
+    return matvec(B_T, _sat(u, f_min, f_max))
 
 
 @njit(cache=True)
-def plant_deriv(x, u, ideal, B_T, f_min, f_max, T_lag, b, V_c,
-                M_inv, M_RB, M_A, D_derivs, WB, rW):
+def plant_deriv(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray,
+                P: np.ndarray) -> np.ndarray:
+    M_inv = P[0:36].reshape((6, 6))
+    M_RB = P[36:72].reshape((6, 6))
+    M_A = P[72:108].reshape((6, 6))
+    D_derivs = P[108:144].reshape((6, 6))
+    WB, rW = P[144], P[145:148]
     q = x[3:7] / np.sqrt(np.sum(x[3:7] ** 2))
     nu = x[7:13]
     R = quat_to_R(q)
     dx = np.zeros(x.shape[0])
-    dx[0:3] = matvec(R, nu[:3])                                   # eq 2.2
+    dx[0:3] = matvec(R, nu[:3])                            # eq 2.2
     dx[3:7] = quat_dot(q, nu[3:])
-    tau = applied_tau(x, u, ideal, B_T, f_min, f_max, T_lag)
-    if not ideal and T_lag > 0.0:                          # first-order thruster lag
-        dx[13:] = (np.minimum(np.maximum(u, f_min), f_max) - x[13:]) / T_lag
-    tau[:3] += matvec(R.T, b[:3])                                 # J^T b (see vehicle.model)
+    tau = applied_tau(x, u, P)
+    if P[148] == 0.0 and P[151] > 0.0:                     # first-order thruster lag
+        dx[13:] = (_sat(u, P[149], P[150]) - x[13:]) / P[151]
+    tau[:3] += matvec(R.T, b[:3])                          # J^T b (see vehicle.model)
     if b[3] != 0.0 or b[4] != 0.0 or b[5] != 0.0:
         tau[3:] += matvec(J2(quat_to_euler(q)).T, b[3:])
-    nu_c = matvec(R.T, V_c)                                       # body-frame current
+    nu_c = matvec(R.T, V_c)                                # body-frame current
     r3 = np.ascontiguousarray(R[2])
     dx[7:13] = body_accel(M_inv, M_RB, M_A, D_derivs, WB, rW, r3, nu, tau, nu_c)
     return dx
 
 
 @njit(cache=True)
-def rk4_step(x, h, u, ideal, B_T, f_min, f_max, T_lag, b, V_c,
-             M_inv, M_RB, M_A, D_derivs, WB, rW):
+def rk4_step(x: np.ndarray, h: float, u: np.ndarray, b: np.ndarray, V_c: np.ndarray,
+             P: np.ndarray) -> np.ndarray:
     """One classical RK4 step of length h; the quaternion is renormalised afterwards."""
     for i in range(u.shape[0]):
         if not np.isfinite(u[i]):
             raise ValueError("command contains NaN or inf")
-    k1 = plant_deriv(x, u, ideal, B_T, f_min, f_max, T_lag, b, V_c, M_inv, M_RB, M_A, D_derivs, WB, rW)
-    k2 = plant_deriv(x + 0.5 * h * k1, u, ideal, B_T, f_min, f_max, T_lag, b, V_c,
-                     M_inv, M_RB, M_A, D_derivs, WB, rW)
-    k3 = plant_deriv(x + 0.5 * h * k2, u, ideal, B_T, f_min, f_max, T_lag, b, V_c,
-                     M_inv, M_RB, M_A, D_derivs, WB, rW)
-    k4 = plant_deriv(x + h * k3, u, ideal, B_T, f_min, f_max, T_lag, b, V_c,
-                     M_inv, M_RB, M_A, D_derivs, WB, rW)
+    k1 = plant_deriv(x, u, b, V_c, P)
+    k2 = plant_deriv(x + 0.5 * h * k1, u, b, V_c, P)
+    k3 = plant_deriv(x + 0.5 * h * k2, u, b, V_c, P)
+    k4 = plant_deriv(x + h * k3, u, b, V_c, P)
     xn = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     xn[3:7] /= np.sqrt(np.sum(xn[3:7] ** 2))
-    if not ideal and T_lag <= 0.0:                         # ideal thrusters: state = saturated command
-        xn[13:] = np.minimum(np.maximum(u, f_min), f_max)
+    if P[148] == 0.0 and P[151] <= 0.0:                    # ideal thrusters: state = saturated command
+        xn[13:] = _sat(u, P[149], P[150])
     return xn

@@ -13,7 +13,7 @@ from vehicle.messages import PlantState
 from vehicle.model import VehicleModel
 
 from .current import CurrentConfig, OceanCurrent
-from .integrator import applied_tau, rk4_step
+from .integrator import applied_tau, pack_params, rk4_step
 
 ACTUATORS = ("thrusters", "ideal")
 
@@ -31,8 +31,7 @@ class Plant:
         self.ideal = actuator == "ideal"
         thr = model.params.thrusters
         self.n_u = 6 if self.ideal else thr.n
-        self._B_T = np.ascontiguousarray(thr.B_T)
-        self._f_min, self._f_max, self._T_lag = thr.f_min, thr.f_max, thr.time_constant
+        self._P = pack_params(model, self.ideal)
         self.current = OceanCurrent(current or CurrentConfig.none(), np.random.default_rng(seed))
         self._n_thr = 0 if self.ideal else thr.n
         self.reset()
@@ -55,11 +54,7 @@ class Plant:
             u = np.asarray(u, dtype=float)
         if u.shape != (self.n_u,):
             raise ValueError(f"command must have {self.n_u} elements, got shape {u.shape}")
-        m = self.model
-        b = self.current.b
-        self.x = rk4_step(self.x, self.dt, u, self.ideal, self._B_T, self._f_min, self._f_max,
-                          self._T_lag, b, self.current.velocity_ned,
-                          m.M_inv, m.M_RB, m.M_A, m.params.D_derivs, m.WB, m.rW)
+        self.x = rk4_step(self.x, self.dt, u, self.current.b, self.current.velocity_ned, self._P)
         self._u = u                                    # (rk4_step rejected a non-finite u)
         self.current.step(self.dt)
         self._k += 1
@@ -69,7 +64,7 @@ class Plant:
     def state(self) -> PlantState:
         x = self.x
         q = x[3:7].copy()
-        tau = applied_tau(x, self._u, self.ideal, self._B_T, self._f_min, self._f_max, self._T_lag)
+        tau = applied_tau(x, self._u, self._P)
         return PlantState(t=self.t, position=x[0:3].copy(), quaternion=q, euler=quat_to_euler(q),
                           nu=x[7:13].copy(), thrust=x[13:].copy(), tau=tau,
                           b=self.current.b.copy())

@@ -68,6 +68,35 @@ def restoring(WB: float, rW: np.ndarray, r3: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def coriolis_times_nu(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """C(nu) nu of eq 2.11 without forming C: [nu2 x a; nu1 x a + nu2 x b], [a; b] = M nu
+    (Kirchhoff's equations; tested equal to coriolis(M, nu) @ nu)."""
+    Mnu = matvec(M, nu)
+    a0, a1, a2, b0, b1, b2 = Mnu[0], Mnu[1], Mnu[2], Mnu[3], Mnu[4], Mnu[5]
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    out = np.empty(6)
+    out[0] = q * a2 - r * a1
+    out[1] = r * a0 - p * a2
+    out[2] = p * a1 - q * a0
+    out[3] = v * a2 - w * a1 + q * b2 - r * b1
+    out[4] = w * a0 - u * a2 + r * b0 - p * b2
+    out[5] = u * a1 - v * a0 + p * b1 - q * b0
+    return out
+
+
+@njit(cache=True)
+def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """D(nu) nu of eq 2.32 without forming D."""
+    out = np.zeros(6)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc -= D_derivs[i, j] * abs(nu[j]) * nu[j]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
 def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: np.ndarray,
                WB: float, rW: np.ndarray, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
                nu_c: np.ndarray) -> np.ndarray:
@@ -79,9 +108,14 @@ def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: n
     includes the bias force J^T b.
     """
     nu_r = nu.copy()
-    nu_r[:3] -= nu_c
-    nuc_dot = np.zeros(6)
-    nuc_dot[:3] = -np.cross(nu[3:], nu_c)
-    rhs = (tau - restoring(WB, rW, r3) - matvec(coriolis(M_RB, nu), nu)
-           - matvec(coriolis(M_A, nu_r) + damping(D_derivs, nu_r), nu_r) + matvec(M_A, nuc_dot))
+    nu_r[0] -= nu_c[0]
+    nu_r[1] -= nu_c[1]
+    nu_r[2] -= nu_c[2]
+    p, q, r = nu[3], nu[4], nu[5]
+    nuc_dot = np.zeros(6)                      # -omega x nu_c
+    nuc_dot[0] = -(q * nu_c[2] - r * nu_c[1])
+    nuc_dot[1] = -(r * nu_c[0] - p * nu_c[2])
+    nuc_dot[2] = -(p * nu_c[1] - q * nu_c[0])
+    rhs = (tau - restoring(WB, rW, r3) - coriolis_times_nu(M_RB, nu)
+           - coriolis_times_nu(M_A, nu_r) - damping_times_nu(D_derivs, nu_r) + matvec(M_A, nuc_dot))
     return matvec(M_inv, rhs)

@@ -24,8 +24,10 @@ class GaussMarkov:
             raise ValueError("Gauss-Markov noise gain B must be >= 0")
         self.rng = rng
         self.b = np.zeros_like(self.B) if b0 is None else np.asarray(b0, dtype=float).copy()
-        self.b_max = None if b_max is None else np.asarray(b_max, dtype=float)
+        self.b_max = None if b_max is None or np.all(np.isinf(b_max)) else np.asarray(b_max, dtype=float)
         self._h = None
+        self._noise = np.empty((0,) + self.B.shape)   # unit normals drawn in blocks (fast)
+        self._i = 0
 
     @classmethod
     def from_sigma(cls, T, sigma, rng, b0=None, b_max=None) -> "GaussMarkov":
@@ -44,7 +46,12 @@ class GaussMarkov:
             self._h = h
             self._phi = np.exp(-h / self.T)
             self._sd = self.B * np.sqrt(self.T / 2.0 * (1.0 - self._phi ** 2))
-        self.b = self._phi * self.b + self._sd * self.rng.standard_normal(self.b.shape)
+        if self._i >= len(self._noise):
+            self._noise = self.rng.standard_normal((1024,) + self.B.shape)
+            self._i = 0
+        b = self._phi * self.b + self._sd * self._noise[self._i]
+        self._i += 1
         if self.b_max is not None:
-            np.clip(self.b, -self.b_max, self.b_max, out=self.b)
-        return self.b
+            np.clip(b, -self.b_max, self.b_max, out=b)
+        self.b = b
+        return b
