@@ -32,27 +32,42 @@ def main(argv: list[str] | None = None) -> int:
     from .run import run_scenario, summary  # after config validation: numba import is slow
 
     con.print(f"[bold]{sc.name}[/bold]: {sc.description}")
+    closed = sc.controller is not None
     with Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
                   TimeRemainingColumn(), console=con, transient=True) as prog:
         task = prog.add_task("sim", total=sc.duration)
-        res = run_scenario(sc, progress=lambda t: prog.update(task, completed=t))
-    summ = summary(sc, res)
+        tick = lambda t: prog.update(task, completed=t)  # noqa: E731
+        if closed:
+            from .closed_loop import run_closed_loop
+            from .metrics import closed_loop_metrics
+            cl = run_closed_loop(sc, progress=tick)
+            res = cl.sim
+        else:
+            res = run_scenario(sc, progress=tick)
+    summ = closed_loop_metrics(sc, cl) if closed else summary(sc, res)
     table = Table(title=f"{sc.name} summary")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for k, v in summ.items():
+        if isinstance(v, list):
+            v = "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
         table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
     con.print(table)
     out = args.out or Path("runs") / sc.name
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summ, indent=2))
+    (out / ("metrics.json" if closed else "summary.json")).write_text(json.dumps(summ, indent=2))
     np.savez_compressed(out / "history.npz", t=res.t, position=res.position, euler=res.euler,
                         quaternion=res.quaternion, nu=res.nu, thrust=res.thrust, tau=res.tau,
                         u=res.u, b=res.b)
+    if closed:
+        np.savez_compressed(out / "control_log.npz", **cl.log)
+        if cl.faults:
+            con.print(f"[yellow]controller faults: {cl.faults} (last: {cl.last_fault})[/yellow]")
     if not args.no_plots:
-        from .plots import plot_run
-        plot_run(res, out, sc.name)
-    con.print(f"wrote {out}/ (summary.json, history.npz{'' if args.no_plots else ', run.png'})")
+        from .plots import plot_closed_loop, plot_run
+        plot_closed_loop(cl, out, sc.name) if closed else plot_run(res, out, sc.name)
+    files = sorted(p.name for p in out.iterdir())
+    con.print(f"wrote {out}/ ({', '.join(files)})")
     return 0 if summ["finite"] else 1
 
 

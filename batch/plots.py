@@ -41,3 +41,59 @@ def plot_run(res: SimResult, out_dir: Path, title: str) -> list[Path]:
     plt.close(fig)
     paths.append(p)
     return paths
+
+
+def plot_closed_loop(res, out_dir: Path, title: str) -> list[Path]:
+    """3-D path vs reference, position/attitude errors, thrust or tau, shaped Hamiltonian."""
+    from .metrics import position_errors
+    from vehicle.kinematics import wrap_angle
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sim, log = res.sim, res.log
+    tc, pos_err = position_errors(res)
+    idx = np.clip(np.searchsorted(sim.t, tc - 1e-9), 0, len(sim.t) - 1)
+    att_err = wrap_angle(sim.euler[idx] - log["eta_d"][:, 3:])
+    fig = plt.figure(figsize=(13, 9))
+    ax = fig.add_subplot(2, 3, 1, projection="3d")
+    ax.plot(log["ref_eta"][:, 0], log["ref_eta"][:, 1], -log["ref_eta"][:, 2], "k--", lw=1, label="reference")
+    ax.plot(sim.position[:, 0], sim.position[:, 1], -sim.position[:, 2], lw=1.2, label="vehicle")
+    ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("up [m]")
+    zs = np.concatenate([-log["ref_eta"][:, 2], -sim.position[:, 2]])
+    zc, zr = 0.5 * (zs.max() + zs.min()), max(0.5 * (zs.max() - zs.min()), 1.0)
+    ax.set_zlim(zc - zr, zc + zr)
+    ax.legend(), ax.set_title("path")
+    ax = fig.add_subplot(2, 3, 2)
+    ax.plot(tc, pos_err)
+    ax.set_ylabel("|p - p_d| [m]"), ax.set_title("position error"), ax.grid(True)
+    ax = fig.add_subplot(2, 3, 3)
+    for i, n in enumerate(["roll", "pitch", "yaw"]):
+        ax.plot(tc, np.degrees(att_err[:, i]), label=n)
+    ax.set_ylabel("deg"), ax.set_title("attitude error (vs law's desired)"), ax.legend(), ax.grid(True)
+    ax = fig.add_subplot(2, 3, 4)
+    if sim.thrust.shape[1]:
+        for i in range(sim.thrust.shape[1]):
+            ax.plot(sim.t, sim.thrust[:, i], lw=0.8, label=f"thruster {i}")
+        ax.set_title("thruster forces (actual)"), ax.set_ylabel("N")
+    else:
+        for i, n in enumerate(["X", "Y", "Z", "K", "M", "N"]):
+            ax.plot(sim.t, sim.tau[:, i], lw=0.8, label=n)
+        ax.set_title("tau (ideal actuator)"), ax.set_ylabel("N, N m")
+    ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
+    ax = fig.add_subplot(2, 3, 5)
+    ax.semilogy(tc, np.maximum(log["H_s"], 1e-12))
+    ax.set_xlabel("t [s]"), ax.set_title("shaped Hamiltonian H_s"), ax.grid(True)
+    ax = fig.add_subplot(2, 3, 6)
+    if "theta_hat" in log:
+        for i, n in enumerate("uvwpqr"):
+            ax.plot(tc[: len(log["theta_hat"])], log["theta_hat"][:, i], label=f"theta_{n}")
+        ax.set_title("adaptive estimates theta_hat")
+    else:
+        for i, n in enumerate(["roll", "pitch", "yaw"]):
+            ax.plot(sim.t, np.degrees(sim.euler[:, i]), label=n)
+        ax.set_title("attitude [deg]")
+    ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
+    fig.suptitle(title)
+    fig.tight_layout()
+    p = out_dir / "closed_loop.png"
+    fig.savefig(p, dpi=85)
+    plt.close(fig)
+    return [p]

@@ -31,13 +31,22 @@ class Scenario:
     euler0: np.ndarray         # rad
     nu0: np.ndarray
     command: np.ndarray        # constant command (thrusters N, or tau for the ideal actuator)
+    nominal: VehicleParams     # what the autopilot believes (the file); ``vehicle`` is the truth
+    controller: Section | None = None
+    reference: Section | None = None
+    control_rate: float = 50.0     # Hz
+    t_settle: float = 0.0          # s, metrics start after this transient
 
 
 def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     top = Section(load_yaml(path), path.name)
     base = path.parent
-    vehicle = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"))
+    nominal = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"))
+    pert = top.section("true_vehicle", default={})
+    vehicle = nominal.perturbed(
+        added_mass_scale=pert.number("added_mass_scale", default=1.0, positive=True),
+        drag_scale=pert.number("drag_scale", default=1.0, positive=True))
     sensors = None
     if top.has("sensors"):
         spath = _rel(base, top.string("sensors"), top, "sensors")
@@ -50,6 +59,8 @@ def load_scenario(path: str | Path) -> Scenario:
     n_u = 6 if actuator == "ideal" else vehicle.thrusters.n
     key = "tau" if actuator == "ideal" else "thrust"
     command = cmd.vector(key, n_u, "N" if key == "thrust" else "N, N m", default=[0.0] * n_u)
+    if top.has("controller") and not top.has("reference"):
+        raise top.error("reference", "a scenario with a controller needs a reference")
     for other in cmd.data:
         if other != key:
             raise cmd.error(str(other), f"with actuator '{actuator}' the command is '{key}'")
@@ -64,7 +75,12 @@ def load_scenario(path: str | Path) -> Scenario:
         position0=init.vector("position", 3, "m", default=[0.0, 0.0, 0.0]),
         euler0=np.radians(init.vector("euler_deg", 3, "deg", default=[0.0, 0.0, 0.0])),
         nu0=init.vector("nu", 6, "m/s, rad/s", default=[0.0] * 6),
-        command=command)
+        command=command, nominal=nominal,
+        controller=top.section("controller") if top.has("controller") else None,
+        reference=top.section("reference") if top.has("reference") else None,
+        control_rate=top.section("controller").number("rate", "Hz", default=50.0, positive=True)
+        if top.has("controller") else 50.0,
+        t_settle=top.number("t_settle", "s", default=0.0, nonneg=True))
 
 
 def _rel(base: Path, name: str, sec: Section, key: str) -> Path:

@@ -6,6 +6,8 @@ held (zero-order hold): thruster force commands (N, one per thruster) for
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vehicle.kinematics import quat_from_euler, quat_to_euler
@@ -16,6 +18,11 @@ from .current import CurrentConfig, OceanCurrent
 from .integrator import applied_tau, pack_params, rk4_step
 
 ACTUATORS = ("thrusters", "ideal")
+
+
+class PlantDiverged(RuntimeError):
+    """The integrated state became non-finite (e.g. a huge command made RK4 unstable)."""
+
 
 
 class Plant:
@@ -54,7 +61,11 @@ class Plant:
             u = np.asarray(u, dtype=float)
         if u.shape != (self.n_u,):
             raise ValueError(f"command must have {self.n_u} elements, got shape {u.shape}")
-        self.x = rk4_step(self.x, self.dt, u, self.current.b, self.current.velocity_ned, self._P)
+        xn = rk4_step(self.x, self.dt, u, self.current.b, self.current.velocity_ned, self._P)
+        if not math.isfinite(xn.sum()):
+            raise PlantDiverged(f"plant state became non-finite at t = {self.t + self.dt:.3f} s "
+                                f"(command {u})")
+        self.x = xn
         self._u = u                                    # (rk4_step rejected a non-finite u)
         self.current.step(self.dt)
         self._k += 1

@@ -13,7 +13,7 @@ import numpy as np
 from sensors.base import PeriodicSensor
 from vehicle.messages import PlantState, SensorSample
 
-from .plant import Plant
+from .plant import Plant, PlantDiverged
 
 Command = Union[np.ndarray, Callable[[float, PlantState], np.ndarray]]
 
@@ -31,6 +31,7 @@ class SimResult:
     b: np.ndarray              # (N, 6) current bias
     samples: dict[str, list[SensorSample]] = field(default_factory=dict)
     wall_time_s: float = 0.0
+    diverged_at: float | None = None   # s; the histories stop there when the plant diverged
 
     @property
     def eta(self) -> np.ndarray:
@@ -72,10 +73,16 @@ def simulate(plant: Plant, duration: float, command: Command,
     next_sensor = min((s.next_event for s in sensors.values()), default=np.inf)
     report_every = max(1, n // 200)
     wall0 = time.perf_counter()
+    diverged_at = None
+    last = n
     for k in range(n):
         if const is None and k % every == 0:
             u = np.asarray(command(plant.t, plant.state), dtype=float)
-        plant.step(u)
+        try:
+            plant.step(u)
+        except PlantDiverged:
+            diverged_at, last = plant.t, k
+            break
         T[k + 1], X[k + 1], U[k + 1], Bs[k + 1] = plant.t, plant.x, u, plant.current.b
         if plant.t + 1e-9 >= next_sensor:
             truth = plant.state
@@ -85,6 +92,7 @@ def simulate(plant: Plant, duration: float, command: Command,
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(plant.t)
     wall = time.perf_counter() - wall0
+    T, X, U, Bs = T[:last + 1], X[:last + 1], U[:last + 1], Bs[:last + 1]
     quat = X[:, 3:7]
     thrust = X[:, 13:]
     if plant.ideal:
@@ -95,4 +103,4 @@ def simulate(plant: Plant, duration: float, command: Command,
         tau = plant.model.params.thrusters.saturate(U) @ plant.model.params.thrusters.B_T.T
     return SimResult(t=T, position=X[:, 0:3], quaternion=quat, euler=euler_from_quaternions(quat),
                      nu=X[:, 7:13], thrust=thrust, tau=tau, u=U, b=Bs, samples=samples,
-                     wall_time_s=wall)
+                     wall_time_s=wall, diverged_at=diverged_at)

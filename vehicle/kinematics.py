@@ -141,3 +141,25 @@ def quat_dot(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap angle(s) to (-pi, pi]."""
     return np.arctan2(np.sin(a), np.cos(a))
+
+
+@njit(cache=True)
+def J_inv_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """Time derivative of J(eta)^-1 along eta_dot = J(eta) nu.
+
+    d(J1^T)/dt = -S(omega) J1^T (eq 3.2 transposed); d(J2^-1)/dt by the chain rule in phi, theta.
+    """
+    eta2 = eta[3:6]
+    cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
+    ct, st = math.cos(eta2[1]), math.sin(eta2[1])
+    omega = nu[3:6]
+    out = np.zeros((6, 6))
+    out[:3, :3] = -S(omega) @ J1(eta2).T
+    phid = omega[0] + sf * st / ct * omega[1] + cf * st / ct * omega[2]
+    thd = cf * omega[1] - sf * omega[2]
+    out[3, 5] = -ct * thd
+    out[4, 4] = -sf * phid
+    out[4, 5] = ct * cf * phid - st * sf * thd
+    out[5, 4] = -cf * phid
+    out[5, 5] = -ct * sf * phid - st * cf * thd
+    return out

@@ -1,0 +1,116 @@
+"""Backstepping baseline of section 3.4 (Aguiar and Pascoal), position tracking for an
+underactuated vehicle with thrust u1 and rotational virtual controls, eqs 3.5-3.23.
+
+    e   = J1^T (eta1 - eta1_d)                                            (eq 3.5)
+    z1  = nu1 - J1^T eta1_d_dot + k_e M1^-1 e                             (eq 3.9)
+    M1 z1_dot = S(M1 z1) nu2 + Gamma nu2 + g1 u1 + h                      (eq 3.11, corrected)
+    Gamma = S(M1 J1^T eta1_d_dot) - M1 S(J1^T eta1_d_dot)
+    h = f1 - M1 J1^T eta1_d_ddot + k_e z1 - k_e^2 M1^-1 e
+    phi = z1 - delta,  B = [g1, S(M1 delta) + Gamma]                      (eq 3.14)
+    alpha = B^-1 [-h - M1^-1 e - M1^-1 K_phi phi]                         (eq 3.16)
+    u1 = alpha_1,  z2 = nu2 - alpha_{2..}                                 (eqs 3.17-3.18)
+    beta = [rhs of the rotational dynamics] - M2 [0 I] alpha_dot + (Gamma^T - S(M1 delta)) M1 phi
+    u2 = -G2^-1 (beta + K_z2 z2)                                          (eq 3.22, corrected)
+
+Errata handled: eq 3.11 misses the factor nu2 on S(M1 z1) and Gamma; the cross term of
+eq 3.19 is +phi^T M1 [S(M1 delta) + Gamma] z2 (no "+ -"); eq 3.21 has -M2 [0 I3] alpha_dot.
+
+MARES has no roll torque, so the rotational virtual control is (q, r) only: alpha in R^3 =
+(u1, q_d, r_d); the roll column of S(M1 delta) + Gamma multiplies the measured p and goes
+into h. f1 (and the rotational right-hand side) come from the nominal model (drag, Coriolis
+beyond the S(nu2) M1 nu1 term, restoring); the off-diagonal inertia M12 is neglected, as
+the design assumes.
+
+alpha_dot: alpha depends on (eta, nu, t) through eta_d..eta_d_ddot, so alpha_dot needs the
+third derivative of the reference (C^3). It is computed as a central difference of alpha
+along the model's own vector field: (alpha(x + eps x_dot, t + eps) - alpha(x - eps x_dot,
+t - eps)) / 2 eps, with x_dot = (J nu, M^-1 (tau_prev + rhs)) and the reference evaluated at
+t +- eps. No measured accelerations are differentiated.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from autopilot.guidance.trajectories import Reference
+from vehicle.kinematics import J, J1, S
+from vehicle.model import VehicleModel
+
+from .base import ControlOutput
+from .underactuated import DOF, Allocator
+
+
+@dataclass(frozen=True)
+class BacksteppingGains:
+    k_e: float
+    K_phi: np.ndarray          # (3,) diagonal
+    K_z2: np.ndarray           # (2,) diagonal (pitch, yaw rate errors)
+    delta: np.ndarray          # (3,) design vector making B full rank
+    fd_eps: float = 1e-3       # s, central-difference step for alpha_dot
+
+    def __post_init__(self) -> None:
+        if not self.k_e > 0 or np.any(self.K_phi <= 0) or np.any(self.K_z2 <= 0):
+            raise ValueError("backstepping gains must be positive")
+
+
+class Backstepping:
+    def __init__(self, model: VehicleModel, gains: BacksteppingGains,
+                 trajectory: Callable[[float], Reference]) -> None:
+        self.model = model
+        self.k = gains
+        self.traj = trajectory
+        M = model.M
+        self.M1 = M[:3, :3].copy()
+        self.M1_inv = np.linalg.inv(self.M1)
+        self.M1_sq = self.M1 @ self.M1
+        self.M2qr = M[4:6, 4:6].copy()
+        self.g1 = np.array([1.0, 0.0, 0.0])
+        self.allocate = Allocator(model.params.thrusters, [DOF["surge"], DOF["pitch"], DOF["yaw"]])
+        self.tau_prev = np.zeros(6)
+
+    def _rhs(self, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """Nominal M nu_dot without the control: -(C nu + D nu + g)."""
+        m = self.model
+        return -(m.C(nu) @ nu + m.D(nu) @ nu + m.g(eta))
+
+    def _alpha(self, eta: np.ndarray, nu: np.ndarray, ref: Reference):
+        k, M1, M1i = self.k, self.M1, self.M1_inv
+        R = J1(eta[3:6])
+        nu1, nu2 = nu[:3], nu[3:]
+        e = R.T @ (eta[:3] - ref.eta[:3])                              # eq 3.5
+        v_d = R.T @ ref.eta_dot[:3]
+        z1 = nu1 - v_d + k.k_e * (M1i @ e)                             # eq 3.9
+        phi = z1 - k.delta
+        Gamma = S(M1 @ v_d) - M1 @ S(v_d)
+        B_nu = S(M1 @ k.delta) + Gamma
+        f1 = self._rhs(eta, nu)[:3] + S(nu2) @ (M1 @ nu1)
+        h = (f1 - M1 @ (R.T @ ref.eta_ddot[:3]) + k.k_e * z1 - k.k_e ** 2 * (M1i @ e)
+             + B_nu[:, 0] * nu2[0])                                    # measured roll rate
+        B = np.column_stack([self.g1, B_nu[:, 1], B_nu[:, 2]])
+        alpha = np.linalg.solve(B, -h - M1i @ e - M1i @ (k.K_phi * phi))   # eq 3.16
+        return alpha, phi, B_nu, e
+
+    def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
+             dt: float) -> ControlOutput:
+        k, m = self.k, self.model
+        alpha, phi, B_nu, e = self._alpha(eta, nu, ref)
+        z2 = nu[4:6] - alpha[1:]                                        # eq 3.18
+        rhs = self._rhs(eta, nu)
+        eta_dot = J(eta) @ nu
+        nu_dot = m.M_inv @ (self.tau_prev + rhs)
+        eps = k.fd_eps
+        a_p = self._alpha(eta + eps * eta_dot, nu + eps * nu_dot, self.traj(t + eps))[0]
+        a_m = self._alpha(eta - eps * eta_dot, nu - eps * nu_dot, self.traj(t - eps))[0]
+        alpha_dot = (a_p - a_m) / (2 * eps)
+        beta = rhs[4:6] - self.M2qr @ alpha_dot[1:] + B_nu[:, 1:].T @ (self.M1 @ phi)
+        u2 = -(beta + k.K_z2 * z2)                                     # eq 3.22, G2 = I
+        tau = np.array([alpha[0], 0.0, 0.0, 0.0, u2[0], u2[1]])
+        f = self.allocate(tau)
+        self.tau_prev = m.params.thrusters.B_T @ f
+        V3 = (0.5 * float(e @ e) + 0.5 * float(phi @ self.M1_sq @ phi)
+              + 0.5 * float(z2 @ self.M2qr @ z2))
+        return ControlOutput(tau=self.tau_prev.copy(), thrust=f, H_s=V3, eta_d=ref.eta,
+                             extra={"alpha": alpha})
+

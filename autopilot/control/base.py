@@ -1,0 +1,60 @@
+"""What every controller shares: its output type and the finite-output guard.
+
+A controller maps (t, estimated eta, nu, reference, dt) to a generalised force tau (6) and,
+when it allocates, thruster forces. ``SafeController`` wraps any controller: a NaN/inf in the
+inputs or the output, or an exception inside the law, is counted, reported and replaced by
+the safe output (zero thrust); it is never sent on.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from autopilot.guidance.trajectories import Reference
+
+
+@dataclass
+class ControlOutput:
+    tau: np.ndarray                    # (6,) requested generalised force
+    thrust: np.ndarray | None = None   # (n_thr,) thruster forces when the controller allocates
+    H_s: float = float("nan")          # shaped Hamiltonian (or the law's Lyapunov function)
+    eta_d: np.ndarray | None = None    # desired pose actually used (LOS attitude for ch 5)
+    extra: dict = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
+             dt: float) -> ControlOutput: ...
+
+
+class SafeController:
+    """Finite-output guard around a controller (counts and remembers faults)."""
+
+    def __init__(self, inner: Controller, n_thrusters: int) -> None:
+        self.inner = inner
+        self.n_thrusters = n_thrusters
+        self.n_faults = 0
+        self.last_fault: str | None = None
+
+    def _safe(self, reason: str) -> ControlOutput:
+        self.n_faults += 1
+        self.last_fault = reason
+        return ControlOutput(tau=np.zeros(6), thrust=np.zeros(self.n_thrusters),
+                             extra={"fault": reason})
+
+    def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
+             dt: float) -> ControlOutput:
+        if not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
+            return self._safe("non-finite state input")
+        if not all(np.all(np.isfinite(a)) for a in (ref.eta, ref.eta_dot, ref.eta_ddot)):
+            return self._safe("non-finite reference")
+        try:
+            with np.errstate(all="raise"):
+                out = self.inner.step(t, eta, nu, ref, dt)
+        except (FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError, ValueError) as exc:
+            return self._safe(f"{type(exc).__name__}: {exc}")
+        if not np.all(np.isfinite(out.tau)) or (out.thrust is not None and not np.all(np.isfinite(out.thrust))):
+            return self._safe("non-finite controller output")
+        return out

@@ -1,0 +1,38 @@
+"""Build a reference trajectory from a scenario's ``reference`` section."""
+from __future__ import annotations
+
+import numpy as np
+
+from vehicle.config import Section
+
+from .trajectories import Helix, SpeedProfile, Waypoints
+
+TYPES = ("circle", "helix", "waypoints")
+
+
+def build_reference(sec: Section, duration: float):
+    kind = sec.string("type", choices=TYPES)
+    if kind == "waypoints":
+        pts = [it for it in sec.raw("points")] if sec.has("points") else None
+        if not isinstance(pts, list) or len(pts) < 2:
+            raise sec.error("points", "expected a list of at least two [x, y, z] points (m)")
+        P = np.array([Section({"p": p}, sec.source, f"{sec.path}.points[{i}]").vector("p", 3, "m")
+                      for i, p in enumerate(pts)])
+        try:
+            return Waypoints(P, sec.number("speed", "m/s", positive=True))
+        except ValueError as exc:
+            raise sec.error("points", str(exc)) from None
+    center = sec.vector("center", 2, "m", default=[0.0, 0.0])
+    radius = sec.number("radius", "m", positive=True)
+    v_max = sec.number("v_max", "m/s", nonneg=True)
+    t_ramp = sec.number("t_ramp", "s", positive=True)
+    path_duration = sec.number("path_duration", "s", default=duration, positive=True)
+    if path_duration < 2 * t_ramp:
+        raise sec.error("t_ramp", f"the ramps (2 x {t_ramp:g} s) do not fit in {path_duration:g} s")
+    speed = SpeedProfile(v_max, t_ramp, path_duration)
+    phase = np.radians(sec.number("phase_deg", "deg", default=0.0))
+    if kind == "circle":
+        return Helix(center, radius, sec.number("depth", "m"), 0.0, speed, phase)
+    z_max = sec.number("z_max", "m", default=1e9)
+    return Helix(center, radius, sec.number("z0", "m"), sec.number("slope", "m/m"), speed, phase,
+                 z_max=z_max)
