@@ -23,8 +23,9 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
     idx = np.clip(np.searchsorted(t, tc - 1e-9), 0, len(t) - 1)
     pos_err = np.linalg.norm(sim.position[idx] - log["ref_eta"][:, :3], axis=1)
     att_err = np.linalg.norm(wrap_angle(sim.euler[idx] - log["eta_d"][:, 3:]), axis=1)
-    after_c = tc >= t[0] + sc.t_settle
-    after = t >= t[0] + sc.t_settle
+    t_end = np.inf if sc.t_metrics_end is None else t[0] + sc.t_metrics_end
+    after_c = (tc >= t[0] + sc.t_settle) & (tc <= t_end)
+    after = (t >= t[0] + sc.t_settle) & (t <= t_end)
     thr = sc.vehicle.thrusters
     if sim.thrust.shape[1]:
         forces = sim.thrust
@@ -56,6 +57,7 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
         "wall_time_s": sim.wall_time_s,
         "sim_time_s": float(t[-1] - t[0]),
         "t_settle_s": sc.t_settle,
+        "t_metrics_end_s": sc.t_metrics_end,
         "controller_faults": res.faults,
         "finite": bool(np.all(np.isfinite(sim.position)) and np.all(np.isfinite(sim.nu))),
         "diverged_at_s": sim.diverged_at,

@@ -36,6 +36,7 @@ class Scenario:
     reference: Section | None = None
     control_rate: float = 50.0     # Hz
     t_settle: float = 0.0          # s, metrics start after this transient
+    t_metrics_end: float | None = None   # s, metrics stop here (default: the end)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -80,7 +81,8 @@ def load_scenario(path: str | Path) -> Scenario:
         reference=top.section("reference") if top.has("reference") else None,
         control_rate=top.section("controller").number("rate", "Hz", default=50.0, positive=True)
         if top.has("controller") else 50.0,
-        t_settle=top.number("t_settle", "s", default=0.0, nonneg=True))
+        t_settle=top.number("t_settle", "s", default=0.0, nonneg=True),
+        t_metrics_end=top.number("t_metrics_end", "s", positive=True) if top.has("t_metrics_end") else None)
 
 
 def _rel(base: Path, name: str, sec: Section, key: str) -> Path:

@@ -70,6 +70,9 @@ class Backstepping:
         self.allocate = Allocator(model.params.thrusters, [DOF["surge"], DOF["pitch"], DOF["yaw"]])
         self.tau_prev = np.zeros(6)
 
+    def reset(self) -> None:
+        self.tau_prev = np.zeros(6)
+
     def _rhs(self, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
         """Nominal M nu_dot without the control: -(C nu + D nu + g)."""
         m = self.model
@@ -108,9 +111,10 @@ class Backstepping:
         u2 = -(beta + k.K_z2 * z2)                                     # eq 3.22, G2 = I
         tau = np.array([alpha[0], 0.0, 0.0, 0.0, u2[0], u2[1]])
         f = self.allocate(tau)
-        self.tau_prev = m.params.thrusters.B_T @ f
+        thr = m.params.thrusters
+        self.tau_prev = thr.B_T @ thr.saturate(f)      # what the thrusters can actually apply
         V3 = (0.5 * float(e @ e) + 0.5 * float(phi @ self.M1_sq @ phi)
               + 0.5 * float(z2 @ self.M2qr @ z2))
-        return ControlOutput(tau=self.tau_prev.copy(), thrust=f, H_s=V3, eta_d=ref.eta,
+        return ControlOutput(tau=thr.B_T @ f, thrust=f, H_s=V3, eta_d=ref.eta,
                              extra={"alpha": alpha})
 

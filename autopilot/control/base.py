@@ -41,6 +41,9 @@ class SafeController:
     def _safe(self, reason: str) -> ControlOutput:
         self.n_faults += 1
         self.last_fault = reason
+        reset = getattr(self.inner, "reset", None)
+        if callable(reset):             # drop internal memory that may hold the bad values
+            reset()
         return ControlOutput(tau=np.zeros(6), thrust=np.zeros(self.n_thrusters),
                              extra={"fault": reason})
 

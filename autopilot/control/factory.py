@@ -35,7 +35,8 @@ def build_controller(sec: Section, model: VehicleModel, trajectory) -> SafeContr
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
                 D_a=sec.vector("D_a", 6), actuated=tuple(act),
-                los_min_distance=sec.number("los_min_distance", "m", default=1.0, positive=True))
+                los_look_ahead=sec.number("los_look_ahead", "m", default=3.0, nonneg=True),
+                los_min_distance=sec.number("los_min_distance", "m", default=0.5, positive=True))
             inner = UnderactuatedPCH(model, gains)
         else:
             gains = BacksteppingGains(

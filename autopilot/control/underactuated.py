@@ -38,7 +38,8 @@ class UnderactuatedGains:
     q_ang: float                       # eq 5.13 (thesis: > 10 q_pos)
     D_a: np.ndarray                    # (6,) extra damping; only actuated entries may be > 0
     actuated: tuple[str, ...] = ("surge", "heave", "pitch", "yaw")
-    los_min_distance: float = 1.0      # m, LOS guard (see guidance.los)
+    los_look_ahead: float = 3.0        # m, LOS guard (see guidance.los); 0 = eq 5.1 as printed
+    los_min_distance: float = 0.5      # m
 
     def __post_init__(self) -> None:
         if not (self.q_pos > 0 and self.q_ang > 0):
@@ -55,13 +56,17 @@ class UnderactuatedGains:
 
 
 class Allocator:
-    """Thruster forces for a generalised force on the actuated axes.
+    """Thruster forces for a generalised force on the actuated axes, saturation-aware.
 
     Rows the thrusters reach but the controller does not actuate (heave in the 3-DOF case)
-    are commanded to zero; least squares (pseudo-inverse) over the reachable rows.
+    are commanded to zero; least squares (pseudo-inverse) over the reachable rows. Attitude
+    moments have priority: when the request does not fit in the thruster limits, the
+    translational part (surge, heave) is scaled down by the largest factor s in [0, 1] that
+    fits, so a large position error cannot use up the tail thrusters' differential (yaw).
     """
 
-    def __init__(self, thrusters: ThrusterGeometry, actuated_idx: list[int]) -> None:
+    def __init__(self, thrusters: ThrusterGeometry, actuated_idx: list[int],
+                 priority: bool = True) -> None:
         B = thrusters.B_T
         self.rows = [i for i in range(6) if np.any(np.abs(B[i]) > 1e-12)]
         missing = [i for i in actuated_idx if i not in self.rows]
@@ -69,13 +74,27 @@ class Allocator:
             raise ValueError(f"thrusters cannot act on axes {missing}")
         self.actuated = list(actuated_idx)
         self.pinv = np.linalg.pinv(B[self.rows])
+        self.f_min, self.f_max = thrusters.f_min, thrusters.f_max
+        self.priority = priority
+        self._lo = np.array([1.0 if (i in self.actuated and i < 3) else 0.0 for i in self.rows])
+        self._hi = np.array([1.0 if (i in self.actuated and i >= 3) else 0.0 for i in self.rows])
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
-        want = np.zeros(len(self.rows))
-        for k, i in enumerate(self.rows):
-            if i in self.actuated:
-                want[k] = tau[i]
-        return self.pinv @ want
+        want = tau[self.rows]
+        if not self.priority:
+            return self.pinv @ (want * (self._lo + self._hi))
+        f_hi = self.pinv @ (want * self._hi)
+        f_lo = self.pinv @ (want * self._lo)
+        f = f_hi + f_lo
+        if np.all(f <= self.f_max) and np.all(f >= self.f_min):
+            return f
+        s = 1.0                                  # largest s with f_min <= f_hi + s f_lo <= f_max
+        for a, b in zip(f_hi, f_lo):
+            if b > 1e-12:
+                s = min(s, (self.f_max - a) / b)
+            elif b < -1e-12:
+                s = min(s, (self.f_min - a) / b)
+        return f_hi + max(0.0, s) * f_lo
 
 
 class UnderactuatedPCH:
@@ -85,7 +104,7 @@ class UnderactuatedPCH:
         self.idx = [DOF[d] for d in gains.actuated]
         self.Q_hat = np.diag([gains.q_pos] * 3 + [gains.q_ang] * 3)
         self.D_a = np.diag(gains.D_a)
-        self.los = LineOfSight(gains.los_min_distance)
+        self.los = LineOfSight(gains.los_look_ahead, gains.los_min_distance)
         self.allocate = Allocator(model.params.thrusters, self.idx)
         self._mask = np.zeros(6)
         self._mask[self.idx] = 1.0

@@ -4,10 +4,13 @@
     theta_d = atan2(-dz, sqrt(dx^2 + dy^2))       (eq 5.2)
     phi_d   = phi (roll is not actuated)
 
-with (dx, dy, dz) = p_d - p. When the vehicle is within ``min_distance`` of the target the
-angles are undefined (the vehicle would spin and the commands spike): then the desired
-attitude falls back to the reference's own direction of travel if it is moving, or holds the
-last value. psi_d is unwrapped to stay within pi of the vehicle's yaw.
+The thesis aims at the reference point itself, (dx, dy, dz) = p_d - p. Those angles are
+undefined when the vehicle reaches the point, and swing by up to 180 deg as it passes it (the
+vehicle spins, the commands spike). Guard: aim at a point ``look_ahead`` metres ahead of the
+reference along its direction of travel, (dx, dy, dz) = p_d + L v_d/|v_d| - p; when even that
+is closer than ``min_distance`` (a stationary reference reached) hold the last angles. With
+look_ahead = 0 this is eq 5.1-5.2 as printed plus the hold. psi_d is unwrapped to stay within
+pi of the vehicle's yaw, so the error fed to the controller never jumps by 2 pi.
 """
 from __future__ import annotations
 
@@ -17,9 +20,11 @@ import numpy as np
 
 
 class LineOfSight:
-    def __init__(self, min_distance: float = 1.0, max_pitch: float = math.radians(60.0)) -> None:
-        if min_distance <= 0:
-            raise ValueError("LOS min_distance must be > 0 m")
+    def __init__(self, look_ahead: float = 3.0, min_distance: float = 0.5,
+                 max_pitch: float = math.radians(60.0)) -> None:
+        if look_ahead < 0 or min_distance <= 0:
+            raise ValueError("LOS needs look_ahead >= 0 m and min_distance > 0 m")
+        self.look_ahead = float(look_ahead)
         self.min_distance = float(min_distance)
         self.max_pitch = float(max_pitch)
         self._last: tuple[float, float] | None = None
@@ -31,22 +36,18 @@ class LineOfSight:
 
     def __call__(self, p: np.ndarray, p_d: np.ndarray, p_d_dot: np.ndarray,
                  psi_now: float) -> tuple[float, float]:
-        """Desired (theta_d, psi_d) pointing from p towards p_d."""
-        dx, dy, dz = (p_d - p)[:3]
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dist >= self.min_distance:
+        """Desired (theta_d, psi_d) pointing from p towards the (look-ahead) target."""
+        d = np.asarray(p_d[:3], dtype=float) - p[:3]
+        speed = math.sqrt(float(p_d_dot[0] ** 2 + p_d_dot[1] ** 2 + p_d_dot[2] ** 2))
+        if self.look_ahead > 0 and speed > 1e-6:
+            d = d + self.look_ahead * np.asarray(p_d_dot[:3]) / speed
+        dx, dy, dz = d
+        if math.sqrt(dx * dx + dy * dy + dz * dz) >= self.min_distance:
             psi = math.atan2(dy, dx)
             theta = math.atan2(-dz, math.hypot(dx, dy))
         else:
             self.n_guarded += 1
-            vx, vy, vz = p_d_dot[:3]
-            if math.hypot(vx, vy) > 1e-3:
-                psi = math.atan2(vy, vx)
-                theta = math.atan2(-vz, math.hypot(vx, vy))
-            elif self._last is not None:
-                theta, psi = self._last
-            else:
-                theta, psi = 0.0, psi_now
+            theta, psi = self._last if self._last is not None else (0.0, psi_now)
         theta = max(-self.max_pitch, min(self.max_pitch, theta))
         psi = psi_now + math.remainder(psi - psi_now, 2 * math.pi)   # unwrap near the vehicle
         self._last = (theta, psi)
