@@ -39,9 +39,28 @@ class Scenario:
     t_metrics_end: float | None = None   # s, metrics stop here (default: the end)
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def merge(base: dict, overrides: dict) -> dict:
+    """Deep-merge ``overrides`` into a copy of ``base`` (mappings merge, other values replace;
+    a value of None deletes the key)."""
+    out = dict(base)
+    for k, v in overrides.items():
+        if v is None:
+            out.pop(k, None)
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Load a scenario; ``overrides`` (nested dict) changes keys before validation, e.g.
+    ``{"duration": 60, "controller": {"gamma": 0.2}}`` (used by tests and studies)."""
     path = Path(path)
-    top = Section(load_yaml(path), path.name)
+    data = load_yaml(path)
+    if overrides:
+        data = merge(data, overrides)
+    top = Section(data, path.name)
     base = path.parent
     nominal = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"))
     pert = top.section("true_vehicle", default={})

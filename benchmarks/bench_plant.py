@@ -44,7 +44,7 @@ def main() -> None:
     rows.append(("RK4 step, 4 thrusters + lag", per_step(Plant(model), np.array([10.0, 12, 1, -1]))))
     rows.append(("RK4 step, thrusters + current", per_step(Plant(model, current=cur), np.array([10.0, 12, 1, -1]))))
     rows.append(("RK4 step, ideal 6-DOF", per_step(Plant(model, actuator="ideal"), np.array([5.0, 0, 0, 0, 0, 0.1]))))
-    con = Console()
+    con = Console(width=160)
     t = Table(title="plant step (dt = 5 ms)")
     t.add_column("case")
     t.add_column("us/step", justify="right")

@@ -46,12 +46,13 @@ class OceanCurrent:
         self.cfg = cfg
         self.velocity_ned = cfg.velocity_ned.copy()
         self._gm = GaussMarkov(cfg.T, cfg.B, rng, b0=cfg.b0, b_max=cfg.b_max)
+        self._active = bool(np.any(cfg.B))
 
     @property
     def b(self) -> np.ndarray:
         return self._gm.b
 
     def step(self, h: float) -> np.ndarray:
-        if not np.any(self.cfg.B):
+        if not self._active:
             return self._gm.b
         return self._gm.step(h)

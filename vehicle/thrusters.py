@@ -6,6 +6,7 @@ generalised force [d_i; r_i x d_i] f_i. For MARES (4 thrusters) sway and roll ro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -25,18 +26,26 @@ class ThrusterGeometry:
     def n(self) -> int:
         return len(self.names)
 
-    @property
+    @cached_property
     def B_T(self) -> np.ndarray:
-        """6 x n configuration matrix: columns [d_i; r_i x d_i]."""
+        """6 x n configuration matrix: columns [d_i; r_i x d_i] (computed once, read-only)."""
         cols = [np.concatenate([d, np.cross(r, d)]) for r, d in zip(self.positions, self.directions)]
-        return np.array(cols).T
+        out = np.array(cols).T
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def B_T_pinv(self) -> np.ndarray:
+        out = np.linalg.pinv(self.B_T)
+        out.flags.writeable = False
+        return out
 
     def allocate(self, tau: np.ndarray) -> np.ndarray:
         """Least-squares thruster forces for a desired generalised force (pseudo-inverse).
 
         Components of tau outside the range of B_T (sway, roll for MARES) are ignored.
         """
-        return np.linalg.pinv(self.B_T) @ tau
+        return self.B_T_pinv @ tau
 
     def saturate(self, f: np.ndarray) -> np.ndarray:
         return np.clip(f, self.f_min, self.f_max)

@@ -35,11 +35,39 @@ from typing import Callable
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
+from numba import njit
+
+from vehicle.dynamics import coriolis_times_nu, damping_times_nu, matvec, restoring
 from vehicle.kinematics import J, J1, S
 from vehicle.model import VehicleModel
 
 from .base import ControlOutput
 from .underactuated import DOF, Allocator
+
+
+@njit(cache=True)
+def _alpha_kernel(eta, nu, p_d, v_d_ned, a_d_ned, M, D_derivs, WB, rW, M1, M1_inv, k_e, K_phi, delta):
+    """alpha of eq 3.16 (with phi and S(M1 delta) + Gamma); compiled: it runs 3 times a step."""
+    R = J1(eta[3:6])
+    nu1 = nu[:3].copy()
+    nu2 = nu[3:].copy()
+    e = matvec(R.T, eta[:3] - p_d)                                      # eq 3.5
+    v_d = matvec(R.T, v_d_ned)
+    z1 = nu1 - v_d + k_e * matvec(M1_inv, e)                            # eq 3.9
+    phi = z1 - delta
+    Gamma = S(matvec(M1, v_d)) - M1 @ S(v_d)
+    B_nu = S(matvec(M1, delta)) + Gamma
+    r3 = np.ascontiguousarray(R[2])
+    rhs_lin = -(coriolis_times_nu(M, nu) + damping_times_nu(D_derivs, nu) + restoring(WB, rW, r3))[:3]
+    f1 = rhs_lin + matvec(S(nu2), matvec(M1, nu1))
+    h = (f1 - matvec(M1, matvec(R.T, a_d_ned)) + k_e * z1 - k_e * k_e * matvec(M1_inv, e)
+         + B_nu[:, 0] * nu2[0])                                          # measured roll rate
+    B = np.empty((3, 3))
+    B[:, 0] = np.array([1.0, 0.0, 0.0])
+    B[:, 1] = B_nu[:, 1]
+    B[:, 2] = B_nu[:, 2]
+    alpha = np.linalg.solve(B, -h - matvec(M1_inv, e) - matvec(M1_inv, K_phi * phi))   # eq 3.16
+    return alpha, phi, B_nu, e
 
 
 @dataclass(frozen=True)
@@ -79,21 +107,12 @@ class Backstepping:
         return -(m.C(nu) @ nu + m.D(nu) @ nu + m.g(eta))
 
     def _alpha(self, eta: np.ndarray, nu: np.ndarray, ref: Reference):
-        k, M1, M1i = self.k, self.M1, self.M1_inv
-        R = J1(eta[3:6])
-        nu1, nu2 = nu[:3], nu[3:]
-        e = R.T @ (eta[:3] - ref.eta[:3])                              # eq 3.5
-        v_d = R.T @ ref.eta_dot[:3]
-        z1 = nu1 - v_d + k.k_e * (M1i @ e)                             # eq 3.9
-        phi = z1 - k.delta
-        Gamma = S(M1 @ v_d) - M1 @ S(v_d)
-        B_nu = S(M1 @ k.delta) + Gamma
-        f1 = self._rhs(eta, nu)[:3] + S(nu2) @ (M1 @ nu1)
-        h = (f1 - M1 @ (R.T @ ref.eta_ddot[:3]) + k.k_e * z1 - k.k_e ** 2 * (M1i @ e)
-             + B_nu[:, 0] * nu2[0])                                    # measured roll rate
-        B = np.column_stack([self.g1, B_nu[:, 1], B_nu[:, 2]])
-        alpha = np.linalg.solve(B, -h - M1i @ e - M1i @ (k.K_phi * phi))   # eq 3.16
-        return alpha, phi, B_nu, e
+        k, m = self.k, self.model
+        return _alpha_kernel(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
+                             np.ascontiguousarray(ref.eta[:3]), np.ascontiguousarray(ref.eta_dot[:3]),
+                             np.ascontiguousarray(ref.eta_ddot[:3]), m.M, m.params.D_derivs, m.WB, m.rW,
+                             self.M1, self.M1_inv, k.k_e, np.asarray(k.K_phi, dtype=float),
+                             np.asarray(k.delta, dtype=float))
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:

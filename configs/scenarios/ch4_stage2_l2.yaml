@@ -1,7 +1,9 @@
-# Chapter 4, stage 2: PCH + L2 disturbance attenuation (Theorem 4.2, eqs 4.15/4.69, gamma = 0.1)
-# under a Gauss-Markov current bias (eq 2.16), XY circle, ideal 6-DOF actuator.
+# Chapter 4, stage 2: PCH + L2 disturbance attenuation (Theorem 4.2, eq 4.15 with h = nu_e^T Q_hat,
+# eq 4.69) under the Gauss-Markov bias of ch4_stage1_disturbed.yaml. gamma = 0.2: at the 50 Hz
+# autopilot rate gamma = 0.1 (the thesis' value) diverges, see ch4_stage2_l2_gamma01.yaml and
+# benchmarks/study_l2_boundary.py.
 name: ch4_stage2_l2
-description: PCH stage 1 + L2 term (gamma from the controller section) under a Gauss-Markov bias
+description: PCH stage 1 + L2 term (Theorem 4.2), gamma = 0.2 at 50 Hz, Gauss-Markov bias
 vehicle: ../vehicles/mares.yaml
 seed: 3
 duration: 300.0
@@ -23,7 +25,7 @@ reference:
 controller:
   type: pch
   rate: 50.0
-  form: literal
+  form: tracking
   Q_hat: [40, 40, 40, 20, 60, 60]
   D_a: [40, 60, 60, 0.5, 20, 20]
-  gamma: 0.1
+  gamma: 0.2

@@ -1,0 +1,24 @@
+# Chapter 4, stage 1 robustness (fig 4.4): the true vehicle has +80 % added mass on the
+# diagonal and +5 % drag; the controller keeps the nominal model.
+name: ch4_stage1_am80
+description: PCH stage 1 (literal), true added mass +80 % (diagonal), drag +5 %
+vehicle: ../vehicles/mares.yaml
+true_vehicle: {added_mass_scale: 1.8, drag_scale: 1.05}
+seed: 1
+duration: 300.0
+t_settle: 30.0
+plant: {dt: 0.005, actuator: ideal}
+initial: {position: [10.0, 0.0, 10.0], euler_deg: [0, 0, 90]}
+reference:
+  type: circle
+  center: [0.0, 0.0]
+  radius: 10.0          # m
+  depth: 10.0           # m
+  v_max: 1.0            # m/s
+  t_ramp: 40.0          # s (speed ramps 0 -> v_max -> 0)
+controller:
+  type: pch
+  rate: 50.0            # Hz
+  form: literal         # literal (eq 4.44) | tracking (error coordinates)
+  Q_hat: [40, 40, 40, 20, 60, 60]       # position N/m, angle N m/rad
+  D_a: [40, 60, 60, 0.5, 20, 20]       # N s/m, N m s/rad (roll kept small: tiny inertia)
