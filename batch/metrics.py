@@ -63,6 +63,22 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
         "diverged_at_s": sim.diverged_at,
         "stable": sim.diverged_at is None and res.faults == 0,
     }
+    if "est_eta" in log:
+        ee, te = log["est_eta"], log["true_eta"]
+        e_pos = np.linalg.norm(ee[:, :3] - te[:, :3], axis=1)
+        e_h = np.linalg.norm(ee[:, :2] - te[:, :2], axis=1)
+        e_v = np.linalg.norm(log["est_nu"][:, :3] - log["true_nu"][:, :3], axis=1)
+        e_a = np.linalg.norm(wrap_angle(ee[:, 3:] - te[:, 3:]), axis=1)
+        m.update({
+            "est_rms_pos_error_m": _rms(e_pos[after_c]),
+            "est_rms_horiz_error_m": _rms(e_h[after_c]),
+            "est_final_horiz_error_m": float(e_h[-1]),
+            "est_rms_depth_error_m": _rms((ee[:, 2] - te[:, 2])[after_c]),
+            "est_rms_vel_error_mps": _rms(e_v[after_c]),
+            "est_rms_att_error_rad": _rms(e_a[after_c]),
+            "rejected_fixes": res.rejected_fixes,
+            "rejected_samples": res.rejected_samples,
+        })
     if "theta_hat" in log:
         th = log["theta_hat"]
         m["theta_hat_final"] = [float(x) for x in th[-1]]

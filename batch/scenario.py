@@ -37,6 +37,7 @@ class Scenario:
     control_rate: float = 50.0     # Hz
     t_settle: float = 0.0          # s, metrics start after this transient
     t_metrics_end: float | None = None   # s, metrics stop here (default: the end)
+    observer: Section | None = None
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -70,7 +71,11 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
     sensors = None
     if top.has("sensors"):
         spath = _rel(base, top.string("sensors"), top, "sensors")
-        sensors = Section(load_yaml(spath), spath.name)
+        sdata = load_yaml(spath)
+        if top.has("sensor_overrides"):
+            top.section("sensor_overrides")          # must be a mapping
+            sdata = merge(sdata, top.raw("sensor_overrides"))
+        sensors = Section(sdata, spath.name)
     plant = top.section("plant", default={})
     actuator = plant.string("actuator", default="thrusters", choices=ACTUATORS)
     current = CurrentConfig.from_section(top.section("current", default={}))
@@ -79,6 +84,8 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
     n_u = 6 if actuator == "ideal" else vehicle.thrusters.n
     key = "tau" if actuator == "ideal" else "thrust"
     command = cmd.vector(key, n_u, "N" if key == "thrust" else "N, N m", default=[0.0] * n_u)
+    if top.has("observer") and not top.has("sensors"):
+        raise top.error("sensors", "a scenario with an observer needs a sensor suite")
     if top.has("controller") and not top.has("reference"):
         raise top.error("reference", "a scenario with a controller needs a reference")
     for other in cmd.data:
@@ -101,7 +108,8 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         control_rate=top.section("controller").number("rate", "Hz", default=50.0, positive=True)
         if top.has("controller") else 50.0,
         t_settle=top.number("t_settle", "s", default=0.0, nonneg=True),
-        t_metrics_end=top.number("t_metrics_end", "s", positive=True) if top.has("t_metrics_end") else None)
+        t_metrics_end=top.number("t_metrics_end", "s", positive=True) if top.has("t_metrics_end") else None,
+        observer=top.section("observer") if top.has("observer") else None)
 
 
 def _rel(base: Path, name: str, sec: Section, key: str) -> Path:

@@ -49,12 +49,15 @@ def euler_from_quaternions(q: np.ndarray) -> np.ndarray:
 
 def simulate(plant: Plant, duration: float, command: Command,
              sensors: dict[str, PeriodicSensor] | None = None, control_dt: float | None = None,
-             progress: Callable[[float], None] | None = None) -> SimResult:
+             progress: Callable[[float], None] | None = None,
+             on_samples: Callable[[list[SensorSample]], None] | None = None) -> SimResult:
     """Run the plant for ``duration`` seconds from its current state.
 
     ``command`` is a constant command array or ``f(t, truth) -> u``; it is evaluated every
     ``control_dt`` seconds (default: every plant step) and held in between (zero-order hold).
     Row 0 of the result is the initial state; ``u[k]`` is the command applied on (t[k-1], t[k]].
+    ``on_samples`` receives each batch of sensor samples as it becomes available (the
+    autopilot's observer reads them there); all samples are also returned in ``samples``.
     """
     sensors = sensors or {}
     n = int(round(duration / plant.dt))
@@ -87,7 +90,11 @@ def simulate(plant: Plant, duration: float, command: Command,
         if plant.t + 1e-9 >= next_sensor:
             truth = plant.state
             for name, s in sensors.items():
-                samples[name].extend(s.poll(truth))
+                new = s.poll(truth)
+                if new:
+                    samples[name].extend(new)
+                    if on_samples is not None:
+                        on_samples(new)
             next_sensor = min(s.next_event for s in sensors.values())
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(plant.t)

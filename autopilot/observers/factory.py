@@ -1,0 +1,36 @@
+"""Build an observer from a scenario's ``observer`` section."""
+from __future__ import annotations
+
+import numpy as np
+
+from vehicle.config import ConfigError, Section
+from vehicle.model import VehicleModel
+
+from .fused import FusedGains, FusedObserver
+from .pch import PCHObserver, PCHObserverGains
+
+TYPES = ("pch", "fused")
+
+
+def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
+    kind = sec.string("type", choices=TYPES)
+    g = sec.section("gains", default={})
+    try:
+        pg = PCHObserverGains(
+            lambda_z=g.number("lambda_z", "N/m", default=PCHObserverGains.lambda_z),
+            Lambda2=tuple(g.vector("Lambda2", 3, "N m/rad", default=list(PCHObserverGains.Lambda2))),
+            D_o1=g.number("D_o1", default=PCHObserverGains.D_o1),
+            D_o2=tuple(g.vector("D_o2", 3, default=list(PCHObserverGains.D_o2))),
+            D_o3=tuple(g.vector("D_o3", 6, default=list(PCHObserverGains.D_o3))))
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise g.error("D_o3", str(exc)) from None
+    pch = PCHObserver(model, pg, eta0, nu0, t0)
+    if kind == "pch":
+        return pch
+    fg = sec.section("fusion", default={})
+    return FusedObserver(pch, FusedGains(
+        drift_accel_psd=fg.number("drift_accel_psd", default=FusedGains.drift_accel_psd, nonneg=True),
+        pos_psd=fg.number("pos_psd", default=FusedGains.pos_psd, nonneg=True),
+        gate_chi2=fg.number("gate_chi2", default=FusedGains.gate_chi2, positive=True)))

@@ -1,0 +1,109 @@
+"""PCH observer for INS + depth (section 6.6.1), run as a continuous-discrete observer.
+
+Error e = x - x_hat. With the shaped error Hamiltonian (eq 6.26)
+    H_se = 1/2 [e_nu^T M e_nu + e_eta1^T Lambda1 e_eta1 + e_eta2^T Lambda2 e_eta2],
+    Lambda1 = diag(0, 0, lambda_z)   (x, y are not measured)
+the observer is the model plus the injection
+    eta1_hat' = J1 nu1_hat + D_o1 Lambda1 e_eta1
+    eta2_hat' = J2 nu2_hat + D_o2 Lambda2 e_eta2
+    M nu_hat' = tau - C nu_hat - D nu_hat - g + J1^T Lambda1 e_eta1 + J2^T Lambda2 e_eta2
+                + (D_o3 - D_bar(nu_hat)) e_nu
+so that, to first order, M e_nu' = -D_o3 e_nu - J^T Lambda e_eta and e_eta' = J e_nu - D_o Lambda e_eta,
+and H_se' = -e_nu^T D_o3 e_nu - e_eta^T Lambda D_o Lambda e_eta <= 0.
+Erratum: with e = x - x_hat the injection is the negative of eq 6.27 as printed (eqs 6.18 and
+6.24 disagree on the sign of L y_tilde); R_o's third block is D_o3.
+
+Continuous-discrete: samples arrive stamped with their measurement time; each channel's
+innovation is formed when its sample arrives and held until the next one (or dropped when
+the sample is older than ``max_age``). Between calls the observer integrates with forward
+Euler sub-steps of at most ``h_max``. Horizontal position is the integral of J1 nu1_hat:
+without position fixes it drifts (the thesis says so too).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle.kinematics import J1, J2, wrap_angle
+from vehicle.messages import DepthSample, InsSample
+from vehicle.model import VehicleModel
+
+from .base import Estimate
+
+
+@dataclass(frozen=True)
+class PCHObserverGains:
+    lambda_z: float = 50.0                       # N/m            Lambda1 = diag(0, 0, lambda_z)
+    Lambda2: tuple = (5.0, 50.0, 50.0)           # N m/rad
+    D_o1: float = 0.02                           # m/(N s): depth correction rate D_o1 lambda_z [1/s]
+    D_o2: tuple = (0.4, 0.04, 0.04)              # rad/(N m s): attitude rate D_o2 Lambda2 [1/s]
+    D_o3: tuple = (100.0, 200.0, 200.0, 0.5, 30.0, 30.0)   # N s/m, N m s: velocity injection
+    max_age: float = 0.5                         # s, innovations older than this are not used
+    h_max: float = 0.02                          # s, integration sub-step (forward Euler)
+
+    def __post_init__(self) -> None:
+        if self.lambda_z < 0 or min(self.Lambda2) < 0 or self.D_o1 < 0 or min(self.D_o2) < 0:
+            raise ValueError("observer gains must be >= 0")
+        if min(self.D_o3) <= 0:
+            raise ValueError("D_o3 must be positive definite")
+
+
+class PCHObserver:
+    def __init__(self, model: VehicleModel, gains: PCHObserverGains, eta0: np.ndarray,
+                 nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
+        self.model = model
+        self.k = gains
+        self.eta = np.array(eta0, dtype=float)
+        self.nu = np.zeros(6) if nu0 is None else np.array(nu0, dtype=float)
+        self.t = float(t0)
+        self._ins: InsSample | None = None
+        self._depth: DepthSample | None = None
+        self.Lambda2 = np.array(gains.Lambda2)
+        self.D_o2 = np.array(gains.D_o2)
+        self.D_o3 = np.diag(gains.D_o3)
+        self.n_rejected = 0
+
+    def feed(self, samples) -> None:
+        for s in samples:
+            if isinstance(s, InsSample):
+                if np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.velocity)) and np.all(np.isfinite(s.omega)):
+                    self._ins = s
+                else:
+                    self.n_rejected += 1
+            elif isinstance(s, DepthSample):
+                if np.isfinite(s.depth):
+                    self._depth = s
+                else:
+                    self.n_rejected += 1
+
+    def _rhs(self, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        m, k = self.model, self.k
+        e2 = eta[3:6]
+        R1, R2 = J1(e2), J2(e2)
+        eta_dot = np.concatenate([R1 @ nu[:3], R2 @ nu[3:]])
+        force = tau - m.C(nu) @ nu - m.D(nu) @ nu - m.g(eta)
+        ins, dep = self._ins, self._depth
+        if dep is not None and t - dep.t_meas <= k.max_age:
+            e_z = dep.depth - eta[2]
+            eta_dot[2] += k.D_o1 * k.lambda_z * e_z
+            force[:3] += R1.T @ np.array([0.0, 0.0, k.lambda_z * e_z])
+        if ins is not None and t - ins.t_meas <= k.max_age:
+            e_a = wrap_angle(ins.euler - e2)
+            eta_dot[3:] += self.D_o2 * self.Lambda2 * e_a
+            force[3:] += R2.T @ (self.Lambda2 * e_a)
+            e_nu = np.concatenate([ins.velocity, ins.omega]) - nu
+            force += (self.D_o3 - m.D_bar(nu)) @ e_nu
+        return eta_dot, m.M_inv @ force
+
+    def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
+        """Take the new samples, integrate to time t with the applied tau held, return x_hat."""
+        self.feed(samples)
+        while self.t < t - 1e-12:
+            h = min(self.k.h_max, t - self.t)
+            eta_dot, nu_dot = self._rhs(self.eta, self.nu, tau, self.t)
+            self.eta = self.eta + h * eta_dot
+            self.eta[3:] = wrap_angle(self.eta[3:])
+            self.nu = self.nu + h * nu_dot
+            self.t += h
+        return Estimate(self.t, self.eta.copy(), self.nu.copy())
