@@ -7,14 +7,27 @@ from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
 from .fused import FusedGains, FusedObserver
+from .lyapunov import LyapunovGains, LyapunovObserver
 from .pch import PCHObserver, PCHObserverGains
 
-TYPES = ("pch", "fused")
+TYPES = ("pch", "fused", "lyapunov")
 
 
 def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
     kind = sec.string("type", choices=TYPES)
     g = sec.section("gains", default={})
+    if kind == "lyapunov":
+        d = LyapunovGains()
+        lg = LyapunovGains(
+            fix_rate_hz=g.number("fix_rate_hz", "Hz", default=d.fix_rate_hz, positive=True),
+            fix_rates=tuple(g.vector("fix_rates", 3, "1/s", default=list(d.fix_rates))),
+            depth_rates=tuple(g.vector("depth_rates", 3, "1/s", default=list(d.depth_rates))),
+            att_rate=g.number("att_rate", "1/s", default=d.att_rate, positive=True),
+            bias_T=g.number("bias_T", "s", default=d.bias_T, positive=True))
+        try:
+            return LyapunovObserver(model, lg, eta0, nu0, t0)
+        except ValueError as exc:
+            raise g.error("fix_rates", f"cannot place the observer poles: {exc}") from None
     try:
         pg = PCHObserverGains(
             lambda_z=g.number("lambda_z", "N/m", default=PCHObserverGains.lambda_z),

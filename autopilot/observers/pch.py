@@ -40,6 +40,7 @@ class PCHObserverGains:
     D_o2: tuple = (0.4, 0.04, 0.04)              # rad/(N m s): attitude rate D_o2 Lambda2 [1/s]
     D_o3: tuple = (100.0, 200.0, 200.0, 0.5, 30.0, 30.0)   # N s/m, N m s: velocity injection
     max_age: float = 0.5                         # s, innovations older than this are not used
+    injection_sign: float = 1.0                  # +1: derived sign; -1: eq 6.27 as printed (diverges)
     h_max: float = 0.02                          # s, integration sub-step (forward Euler)
 
     def __post_init__(self) -> None:
@@ -94,6 +95,11 @@ class PCHObserver:
             force[3:] += R2.T @ (self.Lambda2 * e_a)
             e_nu = np.concatenate([ins.velocity, ins.omega]) - nu
             force += (self.D_o3 - m.D_bar(nu)) @ e_nu
+        if k.injection_sign != 1.0:              # only for the test that shows the printed sign fails
+            base_eta = np.concatenate([R1 @ nu[:3], R2 @ nu[3:]])
+            base_force = tau - m.C(nu) @ nu - m.D(nu) @ nu - m.g(eta)
+            eta_dot = base_eta + k.injection_sign * (eta_dot - base_eta)
+            force = base_force + k.injection_sign * (force - base_force)
         return eta_dot, m.M_inv @ force
 
     def update(self, t: float, samples, tau: np.ndarray) -> Estimate:

@@ -1,0 +1,174 @@
+"""Lyapunov observer for position fixes + attitude (section 6.6.2, Proposition 6.1), run as a
+continuous-discrete observer.
+
+States (thesis): x1 = eta, x2 = nu_e = J(y) nu (earth-frame velocity), x3 = b (bias), with
+x_tilde = x_hat - x. Continuous form:
+    x1_hat' = x2_hat + L1 x1_tilde
+    x2_hat' = M*^-1 [J^-T tau + x3_hat - g* - C* x2_hat - D* x2_hat] + L2 x1_tilde,  L2 = -M*^-1 Lambda1
+    x3_hat' = -T^-1 x3_hat + L3 x1_tilde
+Errata handled: J^-1(y) tau -> J^-T(y) tau and g -> g* = J^-T g; V_dot has M* L2 (not Lambda2 L2);
+sqrt(Lambda1 L1) is the root of a negative matrix (sqrt(-Lambda1 L1)); eq 6.37 makes L3 > 0
+where stability needs L3 < 0. Proposition 6.1 also needs Psi_T > 0 with a non-zero lower bound;
+MARES has no linear damping (Psi -> 0 at low speed) and a destabilising Munk moment, so eq 6.36
+may have no finite Lambda3: the UGES claim is not assumed here.
+
+How it runs here. The model prediction is done in body coordinates (nu_hat = J^-1 x2_hat,
+b applied as J^T b exactly as in the plant), which is the same vector field. Position fixes
+come every 1-10 s, late and sometimes missing, so the continuous injection L x1_tilde is
+replaced by a correction at each fix: x_hat += K x1_tilde_meas, applied per translational axis
+to (position, earth velocity, bias). The innovation is formed at the fix's own measurement
+time (against the estimate buffered at t_meas) and the correction applied now; for the linear
+(position, velocity, bias) error chain over a latency of a fraction of a second this equals
+re-predicting from t_meas (the state transition over the latency is within 1 % of identity for
+the gains used). Depth (10 Hz) and attitude (50 Hz) are corrected the same way at their rates.
+
+Gains (how they are chosen): per axis, the error chain x1' = x2, m x2' = x3 - psi x2,
+x3' = -x3/T with psi = 0 (no linear damping, the errata's worst case) is discretised over the
+nominal period Ts of that measurement, and K places the discrete error poles at
+exp(-lambda_i Ts) (scipy.signal.place_poles on the dual system). The observer is then
+exponentially stable for the linear chain with rate min(lambda); ``decay_rates`` reports it,
+and the tests fit the decay of a noise-free run against it.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.signal import place_poles
+
+from vehicle.kinematics import J, J_inv, wrap_angle
+from vehicle.messages import BeaconFix, DepthSample, InsSample
+from vehicle.model import VehicleModel
+
+from .base import Estimate
+
+
+def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete (A, C) of the per-axis error chain (position, velocity, bias) over Ts."""
+    F = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / m], [0.0, 0.0, -1.0 / T]])
+    return expm(F * Ts), np.array([[1.0, 0.0, 0.0]])
+
+
+def chain_gain(m: float, T: float, Ts: float, rates: tuple[float, float, float]) -> np.ndarray:
+    """Correction gain K (3,) placing the discrete error poles of (I - K C) A at exp(-rate Ts)."""
+    A, C = chain_matrices(m, T, Ts)
+    poles = np.exp(-np.asarray(rates) * Ts)
+    # error after predict-then-correct: e+ = (I - K C) A e; eig((I - K C) A) = eig(A - (A K') C)...
+    # place eig(A^T - C^T G^T) then K = A^-1 G (so that (I - K C) A = A - G C)
+    G = place_poles(A.T, C.T, poles).gain_matrix.T[:, 0]
+    return np.linalg.solve(A, G)
+
+
+def spectral_radius(m: float, T: float, Ts: float, K: np.ndarray) -> float:
+    A, C = chain_matrices(m, T, Ts)
+    return float(np.abs(np.linalg.eigvals((np.eye(3) - np.outer(K, C[0])) @ A)).max())
+
+
+@dataclass(frozen=True)
+class LyapunovGains:
+    fix_rate_hz: float = 1.0                     # nominal fix rate the gains are designed for
+    fix_rates: tuple = (0.6, 0.4, 0.1)           # 1/s, desired error decay rates (pos, vel, bias)
+    depth_rates: tuple = (2.0, 1.0, 0.1)         # 1/s, for the 10 Hz depth channel
+    att_rate: float = 10.0                       # 1/s, attitude correction at the INS rate
+    rate_rate: float = 10.0                      # 1/s, body-rate correction from the INS gyros
+    bias_T: float = 100.0                        # s, T of eq 2.16 in the observer's bias model
+    history_s: float = 20.0
+    h_max: float = 0.02                          # s, prediction sub-step
+
+
+class LyapunovObserver:
+    """Continuous-discrete Lyapunov observer (see module doc); uses fixes, depth, attitude."""
+
+    def __init__(self, model: VehicleModel, gains: LyapunovGains, eta0: np.ndarray,
+                 nu0: np.ndarray | None = None, t0: float = 0.0, use_gyro: bool = True) -> None:
+        self.model = model
+        self.k = gains
+        self.eta = np.array(eta0, dtype=float)
+        self.nu = np.zeros(6) if nu0 is None else np.array(nu0, dtype=float)
+        self.b = np.zeros(6)
+        self.t = float(t0)
+        self.use_gyro = use_gyro
+        M = model.M
+        m_h = 0.5 * (M[0, 0] + M[1, 1])
+        self.K_fix = chain_gain(m_h, gains.bias_T, 1.0 / gains.fix_rate_hz, gains.fix_rates)
+        self.K_depth = chain_gain(M[2, 2], gains.bias_T, 0.1, gains.depth_rates)
+        self._hist: deque[tuple[float, np.ndarray]] = deque([(self.t, self.eta[:3].copy())])
+        self.rejected_fixes = 0
+        self.n_rejected = 0
+        self._ins: InsSample | None = None
+        self._n_gated = 0
+
+    def decay_rates(self) -> dict[str, float]:
+        """Slowest designed error decay rate of each channel (1/s)."""
+        return {"fix": min(self.k.fix_rates), "depth": min(self.k.depth_rates)}
+
+    def _pos_at(self, t: float) -> np.ndarray:
+        h = self._hist
+        if t >= h[-1][0]:
+            return h[-1][1]
+        ts = [a for a, _ in h]
+        i = max(1, int(np.searchsorted(ts, t)))
+        (t0, p0), (t1, p1) = h[i - 1], h[i]
+        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+        return p0 + w * (p1 - p0)
+
+    def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray) -> None:
+        """x_hat += K x1_tilde on translational axes (position, earth velocity, bias)."""
+        Jm = J(self.eta)
+        v_e = Jm[:3, :3] @ self.nu[:3]
+        for a, r in zip(axes, innov):
+            self.eta[a] += K[0] * r
+            v_e[a] += K[1] * r
+            self.b[a] += K[2] * r                          # x3 is a force (m x2' = x3)
+        self.nu[:3] = Jm[:3, :3].T @ v_e
+
+    def _feed(self, samples) -> None:
+        for s in samples:
+            if isinstance(s, BeaconFix):
+                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist[0][0]:
+                    self.rejected_fixes += 1
+                    continue
+                innov = s.position[:2] - self._pos_at(s.t_meas)[:2]
+                # outlier gate; after 3 rejections in a row the estimate, not the fixes, is
+                # presumed wrong and the next fix is taken (re-acquisition)
+                if np.linalg.norm(innov) > 5.0 * s.sigma + 3.0 and self._n_gated < 3:
+                    self.rejected_fixes += 1
+                    self._n_gated += 1
+                    continue
+                self._n_gated = 0
+                self._correct_axes([0, 1], innov, self.K_fix)
+            elif isinstance(s, DepthSample):
+                if np.isfinite(s.depth):
+                    self._correct_axes([2], np.array([s.depth - self._pos_at(s.t_meas)[2]]), self.K_depth)
+                else:
+                    self.n_rejected += 1
+            elif isinstance(s, InsSample):
+                if np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.omega)):
+                    self._ins = s
+                else:
+                    self.n_rejected += 1
+
+    def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
+        self._feed(samples)
+        m = self.model
+        while self.t < t - 1e-12:
+            h = min(self.k.h_max, t - self.t)
+            Jm = J(self.eta)
+            eta_dot = Jm @ self.nu
+            nu_dot = m.nu_dot(self.eta, self.nu, tau, self.b)
+            ins = self._ins
+            if ins is not None and self.t - ins.t_meas < 0.5:
+                eta_dot[3:] += self.k.att_rate * wrap_angle(ins.euler - self.eta[3:])
+                if self.use_gyro:
+                    nu_dot[3:] += self.k.rate_rate * (ins.omega - self.nu[3:])
+            self.eta = self.eta + h * eta_dot
+            self.eta[3:] = wrap_angle(self.eta[3:])
+            self.nu = self.nu + h * nu_dot
+            self.b = self.b - h * self.b / self.k.bias_T
+            self.t += h
+        self._hist.append((self.t, self.eta[:3].copy()))
+        while self._hist[0][0] < self.t - self.k.history_s and len(self._hist) > 2:
+            self._hist.popleft()
+        return Estimate(self.t, self.eta.copy(), self.nu.copy())

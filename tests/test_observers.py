@@ -1,0 +1,175 @@
+"""Observers of chapter 6: sign conventions, convergence, decay rate, fixes (latency, gate, loss)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from autopilot.observers.fused import FusedObserver
+from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver, chain_gain, spectral_radius
+from autopilot.observers.pch import PCHObserver, PCHObserverGains
+from batch.closed_loop import run_closed_loop
+from batch.metrics import closed_loop_metrics
+from batch.scenario import load_scenario
+from plant_sim import Plant, simulate
+from sensors import DepthSensor, Ins
+from sensors.ins import ChannelNoise
+from tests.conftest import ROOT
+from vehicle.messages import BeaconFix, DepthSample, InsSample
+
+S = ROOT / "configs" / "scenarios"
+QUIET = {"ins": {"attitude": {"noise_sigma": 0.0, "bias_sigma": 0.0}, "gyro": {"noise_sigma": 0.0, "bias_sigma": 0.0},
+                 "velocity": {"noise_sigma": 0.0, "bias_sigma": 0.0}},
+         "depth": {"noise_sigma": 0.0},
+         "beacon": {"dropout": 0.0, "outlier_probability": 0.0, "noise_sigma": 0.0, "noise_per_meter": 0.0,
+                    "processing_delay": 0.0}}
+
+
+def _open_loop_with_observer(model, gains, duration=60.0):
+    """Plant under a constant gentle command, noise-free INS + depth, observer with an error."""
+    plant = Plant(model, dt=0.005, actuator="ideal")
+    plant.reset(position=(0, 0, 10), euler=(0.0, 0.0, 0.3))
+    zero = ChannelNoise(0.0, 0.0, 1.0)
+    sensors = {"ins": Ins(np.random.default_rng(1), 50.0, zero, zero, zero),
+               "depth": DepthSensor(np.random.default_rng(2), 10.0, 0.0)}
+    tau = np.array([0.15, 0, 0.2, 0, 0, 0.05])
+    obs = PCHObserver(model, gains, eta0=np.array([0.0, 0.0, 11.0, 0.05, -0.05, 0.4]),
+                      nu0=np.array([0.1, 0.05, 0, 0, 0, 0]))
+    pending, log = [], []
+
+    def cmd(t, s):
+        est = obs.update(t, pending, tau)
+        pending.clear()
+        log.append((t, est.eta - s.eta, est.nu - s.nu))
+        return tau
+    res = simulate(plant, duration, cmd, sensors, control_dt=0.02, on_samples=pending.extend)
+    return res, log
+
+
+def test_pch_observer_converges_with_the_derived_sign(mares):
+    res, log = _open_loop_with_observer(mares, PCHObserverGains())
+    e_eta = np.array([x[1] for x in log])
+    e_nu = np.array([x[2] for x in log])
+    assert abs(e_eta[0, 2]) == pytest.approx(1.0)
+    assert np.abs(e_eta[-1, 2:]).max() < 5e-3            # depth, attitude errors -> 0 (to the bias
+    #                                                      of holding a 10 Hz/50 Hz innovation)
+    assert np.abs(e_nu[-1]).max() < 5e-3                 # velocities -> 0
+    # x, y are not observable from INS + depth: the horizontal error does not converge
+    assert np.linalg.norm(e_eta[-1, :2]) > 1e-3
+
+
+def test_pch_observer_printed_injection_sign_diverges(mares):
+    g = dataclasses.replace(PCHObserverGains(), injection_sign=-1.0)
+    res, log = _open_loop_with_observer(mares, g, duration=20.0)
+    e = np.array([x[1] for x in log])
+    assert not np.all(np.isfinite(e)) or np.abs(e[-1, 2:]).max() > 10 * np.abs(e[0, 2:]).max()
+
+
+def test_pch_observer_drops_malformed_samples(mares):
+    obs = PCHObserver(mares, PCHObserverGains(), np.zeros(6))
+    bad = InsSample(0.0, 0.0, np.array([np.nan, 0, 0]), np.zeros(3), np.zeros(3), np.zeros(3))
+    est = obs.update(0.1, [bad, DepthSample(0.0, 0.0, float("nan"))], np.zeros(6))
+    assert obs.n_rejected == 2 and np.all(np.isfinite(est.eta))
+
+
+def test_pch_observer_in_the_loop_800s_claim_shortened():
+    sc = load_scenario(S / "ch6_pch_observer.yaml", {"duration": 300.0, "t_metrics_end": None})
+    m = closed_loop_metrics(sc, run_closed_loop(sc))
+    assert m["stable"]
+    assert m["est_rms_depth_error_m"] < 0.05 and m["est_rms_att_error_rad"] < 0.02
+    assert m["est_rms_vel_error_mps"] < 0.03
+    assert m["est_final_horiz_error_m"] < 1.0          # thesis: < 1 m after 800 s (README: full run)
+
+
+def test_lyapunov_gains_are_stable_at_1hz_and_0_2hz(mares):
+    g = LyapunovGains()
+    m_h = 0.5 * (mares.M[0, 0] + mares.M[1, 1])
+    K1 = chain_gain(m_h, g.bias_T, 1.0, g.fix_rates)
+    K5 = chain_gain(m_h, g.bias_T, 5.0, g.fix_rates)
+    assert spectral_radius(m_h, g.bias_T, 1.0, K1) == pytest.approx(np.exp(-min(g.fix_rates) * 1.0))
+    assert spectral_radius(m_h, g.bias_T, 5.0, K5) < 1.0
+    assert spectral_radius(m_h, g.bias_T, 5.0, K1) < 1.0        # 1 Hz gains still stable at 0.2 Hz
+    assert spectral_radius(mares.M[0, 0], g.bias_T, 1.0, K1) < 1.0   # and for the real surge mass
+    assert spectral_radius(mares.M[1, 1], g.bias_T, 1.0, K1) < 1.0   # and sway mass
+
+
+def test_lyapunov_observer_error_decays_at_the_designed_rate():
+    """Noise-free fixes at 1 Hz: the horizontal error decays exponentially; the fitted rate is
+    positive and near the slowest designed pole rate min(fix_rates) = 0.1 /s."""
+    over = {"duration": 150.0, "current": None, "t_metrics_end": None,
+            "sensor_overrides": {**QUIET, "beacon": {**QUIET["beacon"], "rate": 1.0}},
+            "observer": {"feedback": "truth", "initial_error": {"position": [4.0, -3.0, 0.0],
+                                                               "euler_deg": [0, 0, 0], "nu": [0] * 6}}}
+    sc = load_scenario(S / "ch6_lyapunov_observer.yaml", over)
+    res = run_closed_loop(sc)
+    L = res.log
+    e = np.linalg.norm(L["est_eta"][:, :2] - L["true_eta"][:, :2], axis=1)
+    t = L["t"]
+    w = (t >= 5.0) & (t <= 60.0)
+    rate = -np.polyfit(t[w], np.log(e[w]), 1)[0]
+    assert e[0] == pytest.approx(5.0)
+    assert rate == pytest.approx(min(LyapunovGains().fix_rates), rel=0.3)
+    assert e[-1] < 0.01
+
+
+def test_lyapunov_output_feedback_close_to_state_feedback():
+    base = {"duration": 250.0, "t_metrics_end": None}
+    sf = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
+        load_scenario(S / "ch6_lyapunov_observer.yaml", {**base, "observer": {"feedback": "truth"}})))
+    of = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
+        load_scenario(S / "ch6_lyapunov_observer.yaml", base)))
+    assert of["stable"] and sf["stable"]
+    assert of["est_rms_horiz_error_m"] < 0.6
+    assert abs(of["rms_pos_error_m"] - sf["rms_pos_error_m"]) < 0.5
+
+
+@pytest.mark.parametrize("rate,bound", [(1.0, 0.5), (0.2, 0.8)])
+def test_fused_beats_pch_with_a_slow_lossy_beacon(rate, bound):
+    tag = "1hz" if rate == 1.0 else "02hz"
+    over = {"duration": 300.0, "t_metrics_end": None}
+    fused = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(load_scenario(S / f"ch6_fused_{tag}.yaml", over)))
+    pch = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
+        load_scenario(S / f"ch6_fused_{tag}.yaml", {**over, "observer": {"type": "pch"}})))
+    assert fused["stable"]
+    assert fused["est_rms_horiz_error_m"] < bound
+    assert fused["est_rms_horiz_error_m"] < pch["est_rms_horiz_error_m"]
+    if rate == 1.0:
+        assert fused["rejected_fixes"] >= 1                 # 2 % outliers: some are gated out
+
+
+def _fused(mares):
+    pch = PCHObserver(mares, PCHObserverGains(), np.array([0.0, 0.0, 5.0, 0, 0, 0]),
+                      nu0=np.array([1.0, 0, 0, 0, 0, 0]))
+    return FusedObserver(pch)
+
+
+def _ins(t, vx=1.0):
+    return InsSample(t, t, np.zeros(3), np.zeros(3), np.array([vx, 0.0, 0.0]), np.zeros(3))
+
+
+def test_fused_gate_rejects_an_outlier_and_keeps_the_estimate(mares):
+    f = _fused(mares)
+    for k in range(1, 51):
+        est = f.update(0.02 * k, [_ins(0.02 * k)], np.array([4.05, 0, 0, 0, 0, 0]))
+    before = est.eta.copy()
+    est = f.update(1.02, [_ins(1.02), BeaconFix(1.0, 1.02, np.array([60.0, 40.0, 5.0]), 0.2)],
+                   np.array([4.05, 0, 0, 0, 0, 0]))
+    assert f.rejected_fixes == 1 and f.accepted_fixes == 0
+    assert np.linalg.norm(est.eta[:2] - before[:2]) < 0.1
+
+
+def test_fused_compensates_latency(mares):
+    """A fix measured 0.5 s ago is compared with the estimate at its measurement time: a
+    vehicle moving at 1 m/s whose fixes agree with the estimate gets no correction."""
+    f = _fused(mares)
+    hist = {}
+    for k in range(1, 101):
+        est = f.update(0.02 * k, [_ins(0.02 * k)], np.array([4.05, 0, 0, 0, 0, 0]))
+        hist[k] = est.eta[:2].copy()
+    late = BeaconFix(1.5, 2.02, np.array([*hist[75], 5.0]), 0.2)       # exact position at t = 1.5 s
+    est = f.update(2.02, [_ins(2.02), late], np.array([4.05, 0, 0, 0, 0, 0]))
+    assert f.accepted_fixes == 1
+    assert abs(f.x[0, 0]) < 0.02                                     # no spurious correction
+    # a naive filter comparing with the current estimate would have pulled back by ~0.5 m
+    assert np.linalg.norm(hist[100] - hist[75]) > 0.4
