@@ -113,7 +113,10 @@ def test_lyapunov_observer_error_decays_at_the_designed_rate():
     assert e[-1] < 0.01
 
 
-def test_lyapunov_output_feedback_close_to_state_feedback():
+def test_lyapunov_output_feedback_close_to_state_feedback_for_250_s():
+    """Separation (section 6.6.3) holds over the first 250 s. Over the full 800 s scenario the
+    output-feedback loop falls into a yaw limit cycle after ~150-200 s (README: 8.8 m RMS vs
+    1.9 m with state feedback) although the estimate stays good (0.34 m): a known limitation."""
     base = {"duration": 250.0, "t_metrics_end": None}
     sf = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
         load_scenario(S / "ch6_lyapunov_observer.yaml", {**base, "observer": {"feedback": "truth"}})))
@@ -131,9 +134,13 @@ def test_fused_beats_pch_with_a_slow_lossy_beacon(rate, bound):
     fused = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(load_scenario(S / f"ch6_fused_{tag}.yaml", over)))
     pch = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
         load_scenario(S / f"ch6_fused_{tag}.yaml", {**over, "observer": {"type": "pch"}})))
-    assert fused["stable"]
+    ekf = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
+        load_scenario(S / f"ch6_fused_{tag}.yaml", {**over, "observer": {"type": "ekf"}})))
+    assert fused["stable"] and ekf["stable"]
     assert fused["est_rms_horiz_error_m"] < bound
     assert fused["est_rms_horiz_error_m"] < pch["est_rms_horiz_error_m"]
+    # finding (README): the EKF's full covariance beats the fused observer's fixed structure
+    assert ekf["est_rms_horiz_error_m"] < fused["est_rms_horiz_error_m"]
     if rate == 1.0:
         assert fused["rejected_fixes"] >= 1                 # 2 % outliers: some are gated out
 

@@ -6,16 +6,19 @@ import numpy as np
 from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
+from .ekf import EKF, EKFGains
 from .fused import FusedGains, FusedObserver
 from .lyapunov import LyapunovGains, LyapunovObserver
 from .pch import PCHObserver, PCHObserverGains
 
-TYPES = ("pch", "fused", "lyapunov")
+TYPES = ("pch", "fused", "lyapunov", "ekf")
 
 
 def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
     kind = sec.string("type", choices=TYPES)
     g = sec.section("gains", default={})
+    if kind == "ekf":
+        return EKF(model, EKFGains(), eta0, nu0, t0)
     if kind == "lyapunov":
         d = LyapunovGains()
         lg = LyapunovGains(
