@@ -8,7 +8,6 @@ go through a chi-square gate, so the comparison is about the estimator, not the 
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +16,7 @@ from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate
+from .base import Estimate, History
 
 
 @dataclass(frozen=True)
@@ -42,7 +41,7 @@ class EKF:
         self.P = np.diag(gains.p0)
         self.Qc = np.diag([*gains.q_eta, *gains.q_nu])
         self.t = float(t0)
-        self._hist: deque[tuple[float, np.ndarray]] = deque([(self.t, self.x[:2].copy())])
+        self._hist = History(self.t, self.x[:2], gains.history_s)
         self.rejected_fixes = 0
         self.n_rejected = 0
 
@@ -70,16 +69,6 @@ class EKF:
         I_KH = np.eye(12) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T          # Joseph form
         return True
-
-    def _pos_at(self, t: float) -> np.ndarray:
-        h = self._hist
-        if t >= h[-1][0]:
-            return h[-1][1]
-        ts = [a for a, _ in h]
-        i = max(1, int(np.searchsorted(ts, t)))
-        (t0, p0), (t1, p1) = h[i - 1], h[i]
-        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-        return p0 + w * (p1 - p0)
 
     def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
         dt = t - self.t
@@ -114,15 +103,13 @@ class EKF:
                 self._update(np.array([s.depth]), H, np.array([[k.r_depth]]),
                              np.array([s.depth - self.x[2]]))
             elif isinstance(s, BeaconFix):
-                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist[0][0]:
+                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
                     self.rejected_fixes += 1
                     continue
                 H = np.zeros((2, 12))
                 H[0, 0] = H[1, 1] = 1.0
-                innov = s.position[:2] - self._pos_at(s.t_meas)
+                innov = s.position[:2] - self._hist.at(s.t_meas)
                 if not self._update(s.position[:2], H, np.eye(2) * max(s.sigma, 1e-3) ** 2, innov, gate=True):
                     self.rejected_fixes += 1
-        self._hist.append((self.t, self.x[:2].copy()))
-        while self._hist[0][0] < self.t - k.history_s and len(self._hist) > 2:
-            self._hist.popleft()
+        self._hist.append(self.t, self.x[:2])
         return Estimate(self.t, self.x[:6].copy(), self.x[6:].copy())

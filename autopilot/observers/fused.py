@@ -14,14 +14,13 @@ estimated with a small Kalman filter at the fixes:
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from vehicle.messages import BeaconFix
 
-from .base import Estimate
+from .base import Estimate, History
 from .pch import PCHObserver
 
 
@@ -44,8 +43,7 @@ class FusedObserver:
         self.t_fix = pch.t                                  # time of the correction state
         self.x = np.zeros((2, 2))                           # per axis (x, y): [dp, dv]
         self.P = np.array([np.diag([gains.p0_pos, gains.p0_vel])] * 2)
-        self._hist: deque[tuple[float, np.ndarray]] = deque()
-        self._hist.append((pch.t, pch.eta[:2].copy()))
+        self._hist = History(pch.t, pch.eta[:2], gains.history_s)
         self.rejected_fixes = 0
         self.accepted_fixes = 0
         self._shown = np.zeros(2)                           # correction in the output, blended
@@ -54,18 +52,6 @@ class FusedObserver:
     @property
     def n_rejected(self) -> int:
         return self.pch.n_rejected
-
-    def _p_dr_at(self, t: float) -> np.ndarray | None:
-        h = self._hist
-        if not h or t < h[0][0] - 1e-9:
-            return None
-        if t >= h[-1][0]:
-            return h[-1][1]
-        ts = [a for a, _ in h]
-        i = int(np.searchsorted(ts, t))
-        (t0, p0), (t1, p1) = h[i - 1], h[i]
-        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-        return p0 + w * (p1 - p0)
 
     def _predict(self, dt: float) -> None:
         F = np.array([[1.0, dt], [0.0, 1.0]])
@@ -76,7 +62,7 @@ class FusedObserver:
             self.P[a] = F @ self.P[a] @ F.T + Q
 
     def _fix(self, f: BeaconFix) -> None:
-        p_dr = self._p_dr_at(f.t_meas)
+        p_dr = self._hist.at(f.t_meas)
         if p_dr is None or not np.all(np.isfinite(f.position)) or f.t_meas < self.t_fix - 1e-9:
             self.rejected_fixes += 1            # too old for the history, malformed, or out of order
             return
@@ -99,9 +85,7 @@ class FusedObserver:
     def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
         fixes = sorted((s for s in samples if isinstance(s, BeaconFix)), key=lambda s: s.t_meas)
         est = self.pch.update(t, [s for s in samples if not isinstance(s, BeaconFix)], tau)
-        self._hist.append((est.t, est.eta[:2].copy()))
-        while self._hist and self._hist[0][0] < t - self.k.history_s:
-            self._hist.popleft()
+        self._hist.append(est.t, est.eta[:2])
         for f in fixes:
             self._fix(f)
         dt = t - self.t_fix

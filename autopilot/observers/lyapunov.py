@@ -31,7 +31,6 @@ and the tests fit the decay of a noise-free run against it.
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +41,7 @@ from vehicle.kinematics import J, J_inv, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate
+from .base import Estimate, History
 
 
 def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +93,7 @@ class LyapunovObserver:
         m_h = 0.5 * (M[0, 0] + M[1, 1])
         self.K_fix = chain_gain(m_h, gains.bias_T, 1.0 / gains.fix_rate_hz, gains.fix_rates)
         self.K_depth = chain_gain(M[2, 2], gains.bias_T, 0.1, gains.depth_rates)
-        self._hist: deque[tuple[float, np.ndarray]] = deque([(self.t, self.eta[:3].copy())])
+        self._hist = History(self.t, self.eta[:3], gains.history_s)
         self.rejected_fixes = 0
         self.n_rejected = 0
         self._ins: InsSample | None = None
@@ -103,16 +102,6 @@ class LyapunovObserver:
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
         return {"fix": min(self.k.fix_rates), "depth": min(self.k.depth_rates)}
-
-    def _pos_at(self, t: float) -> np.ndarray:
-        h = self._hist
-        if t >= h[-1][0]:
-            return h[-1][1]
-        ts = [a for a, _ in h]
-        i = max(1, int(np.searchsorted(ts, t)))
-        (t0, p0), (t1, p1) = h[i - 1], h[i]
-        w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-        return p0 + w * (p1 - p0)
 
     def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray) -> None:
         """x_hat += K x1_tilde on translational axes (position, earth velocity, bias)."""
@@ -127,10 +116,10 @@ class LyapunovObserver:
     def _feed(self, samples) -> None:
         for s in samples:
             if isinstance(s, BeaconFix):
-                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist[0][0]:
+                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
                     self.rejected_fixes += 1
                     continue
-                innov = s.position[:2] - self._pos_at(s.t_meas)[:2]
+                innov = s.position[:2] - self._hist.at(s.t_meas)[:2]
                 # outlier gate; after 3 rejections in a row the estimate, not the fixes, is
                 # presumed wrong and the next fix is taken (re-acquisition)
                 if np.linalg.norm(innov) > 5.0 * s.sigma + 3.0 and self._n_gated < 3:
@@ -140,8 +129,9 @@ class LyapunovObserver:
                 self._n_gated = 0
                 self._correct_axes([0, 1], innov, self.K_fix)
             elif isinstance(s, DepthSample):
-                if np.isfinite(s.depth):
-                    self._correct_axes([2], np.array([s.depth - self._pos_at(s.t_meas)[2]]), self.K_depth)
+                p_then = self._hist.at(s.t_meas)
+                if np.isfinite(s.depth) and p_then is not None:
+                    self._correct_axes([2], np.array([s.depth - p_then[2]]), self.K_depth)
                 else:
                     self.n_rejected += 1
             elif isinstance(s, InsSample):
@@ -168,7 +158,5 @@ class LyapunovObserver:
             self.nu = self.nu + h * nu_dot
             self.b = self.b - h * self.b / self.k.bias_T
             self.t += h
-        self._hist.append((self.t, self.eta[:3].copy()))
-        while self._hist[0][0] < self.t - self.k.history_s and len(self._hist) > 2:
-            self._hist.popleft()
+        self._hist.append(self.t, self.eta[:3])
         return Estimate(self.t, self.eta.copy(), self.nu.copy())
