@@ -61,7 +61,8 @@ def test_pch_observer_converges_with_the_derived_sign(mares):
 
 def test_pch_observer_printed_injection_sign_diverges(mares):
     g = dataclasses.replace(PCHObserverGains(), injection_sign=-1.0)
-    res, log = _open_loop_with_observer(mares, g, duration=20.0)
+    with np.errstate(all="ignore"):                      # it is meant to blow up
+        res, log = _open_loop_with_observer(mares, g, duration=20.0)
     e = np.array([x[1] for x in log])
     assert not np.all(np.isfinite(e)) or np.abs(e[-1, 2:]).max() > 10 * np.abs(e[0, 2:]).max()
 
