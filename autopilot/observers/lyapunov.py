@@ -17,10 +17,10 @@ b applied as J^T b exactly as in the plant), which is the same vector field. Pos
 come every 1-10 s, late and sometimes missing, so the continuous injection L x1_tilde is
 replaced by a correction at each fix: x_hat += K x1_tilde_meas, applied per translational axis
 to (position, earth velocity, bias). The innovation is formed at the fix's own measurement
-time (against the estimate buffered at t_meas) and the correction applied now; for the linear
-(position, velocity, bias) error chain over a latency of a fraction of a second this equals
-re-predicting from t_meas (the state transition over the latency is within 1 % of identity for
-the gains used). Depth (10 Hz) and attitude (50 Hz) are corrected the same way at their rates.
+time (against the estimate buffered at t_meas); the correction K x1_tilde is then carried from
+t_meas to now through the linear error chain, delta_now = A(t_now - t_meas) K x1_tilde, which
+is exactly what re-predicting the (position, velocity, bias) chain from t_meas gives. Depth
+(10 Hz) is corrected the same way; attitude (50 Hz) by continuous injection at the INS rate.
 
 Gains (how they are chosen): per axis, the error chain x1' = x2, m x2' = x3 - psi x2,
 x3' = -x3/T with psi = 0 (no linear damping, the errata's worst case) is discretised over the
@@ -103,14 +103,18 @@ class LyapunovObserver:
         """Slowest designed error decay rate of each channel (1/s)."""
         return {"fix": min(self.k.fix_rates), "depth": min(self.k.depth_rates)}
 
-    def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray) -> None:
-        """x_hat += K x1_tilde on translational axes (position, earth velocity, bias)."""
+    def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray,
+                      latency: float = 0.0) -> None:
+        """x_hat += A(latency) K x1_tilde on translational axes (position, earth velocity, bias)."""
         Jm = J(self.eta)
         v_e = Jm[:3, :3] @ self.nu[:3]
         for a, r in zip(axes, innov):
-            self.eta[a] += K[0] * r
-            v_e[a] += K[1] * r
-            self.b[a] += K[2] * r                          # x3 is a force (m x2' = x3)
+            d = K * r                                      # x3 is a force (m x2' = x3)
+            if latency > 0:
+                d = chain_matrices(self.model.M[a, a], self.k.bias_T, latency)[0] @ d
+            self.eta[a] += d[0]
+            v_e[a] += d[1]
+            self.b[a] += d[2]
         self.nu[:3] = Jm[:3, :3].T @ v_e
 
     def _feed(self, samples) -> None:
@@ -127,7 +131,7 @@ class LyapunovObserver:
                     self._n_gated += 1
                     continue
                 self._n_gated = 0
-                self._correct_axes([0, 1], innov, self.K_fix)
+                self._correct_axes([0, 1], innov, self.K_fix, latency=max(self.t - s.t_meas, 0.0))
             elif isinstance(s, DepthSample):
                 p_then = self._hist.at(s.t_meas)
                 if np.isfinite(s.depth) and p_then is not None:
