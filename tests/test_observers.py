@@ -116,7 +116,7 @@ def test_lyapunov_observer_error_decays_at_the_designed_rate():
 
 def test_lyapunov_output_feedback_close_to_state_feedback_for_250_s():
     """Separation (section 6.6.3) holds over the first 250 s. Over the full 800 s scenario the
-    output-feedback loop falls into a yaw limit cycle after ~150-200 s (README: 8.8 m RMS vs
+    output-feedback loop falls into a yaw limit cycle after ~150-200 s (README: 7.5 m RMS vs
     1.9 m with state feedback) although the estimate stays good (0.34 m): a known limitation."""
     base = {"duration": 250.0, "t_metrics_end": None}
     sf = closed_loop_metrics(*(lambda sc: (sc, run_closed_loop(sc)))(
