@@ -11,7 +11,7 @@ import numpy as np
 
 from plant_sim.current import CurrentConfig
 from plant_sim.plant import ACTUATORS
-from vehicle.config import ConfigError, Section, load_yaml
+from vehicle.config import Section, load_yaml
 from vehicle.model import VehicleParams, load_vehicle
 
 

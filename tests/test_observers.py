@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from autopilot.observers.fused import FusedObserver
-from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver, chain_gain, spectral_radius
+from autopilot.observers.lyapunov import LyapunovGains, chain_gain, spectral_radius
 from autopilot.observers.pch import PCHObserver, PCHObserverGains
 from batch.closed_loop import run_closed_loop
 from batch.metrics import closed_loop_metrics

@@ -5,7 +5,6 @@ method were wrong (e.g. a sign slip in eq 4.44/4.15, a broken LOS, an allocation
 """
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from batch.closed_loop import run_closed_loop

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, Section, load_yaml
+from .config import Section, load_yaml
 from .dynamics import body_accel, coriolis, damping, restoring
 from .kinematics import J as J_eta
 from .kinematics import J1, J2, S

@@ -1,7 +1,6 @@
 """Build a controller from a scenario's ``controller`` section (gains from configs/)."""
 from __future__ import annotations
 
-import numpy as np
 
 from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import place_poles
 
-from vehicle.kinematics import J, J_inv, wrap_angle
+from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 from vehicle.model import VehicleModel
 
