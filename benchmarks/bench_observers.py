@@ -25,6 +25,9 @@ from vehicle.model import VehicleModel, load_vehicle  # noqa: E402
 
 
 def bench(make, n=3000) -> float:
+    warm = make()                                   # JIT compile / cache load outside the timing
+    for k in range(1, 20):
+        warm.update(0.02 * k, [], np.zeros(6))
     obs = make()
     tau = np.array([4.0, 0, 0, 0, 0, 0.1])
     t, total = 0.0, 0.0

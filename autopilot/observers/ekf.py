@@ -10,13 +10,41 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
+import math
 
-from vehicle.kinematics import J, wrap_angle
+import numpy as np
+from numba import njit
+
+from vehicle.dynamics import body_accel, matvec
+from vehicle.kinematics import J, wrap_angle  # noqa: F401  (J used in the kernel)
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 from vehicle.model import VehicleModel
 
 from .base import Estimate, History
+
+
+@njit(cache=True)
+def _f_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW):
+    """[J(eta) nu; nu_dot] of eqs 2.14-2.15 (no bias, no current): the EKF's vector field."""
+    eta = x[:6]
+    nu = np.ascontiguousarray(x[6:])
+    ct = math.cos(eta[4])
+    r3 = np.array([-math.sin(eta[4]), ct * math.sin(eta[3]), ct * math.cos(eta[3])])
+    out = np.empty(12)
+    out[:6] = matvec(J(np.ascontiguousarray(eta)), nu)
+    out[6:] = body_accel(M_inv, M_RB, M_A, D_derivs, WB, rW, r3, nu, tau, np.zeros(3))
+    return out
+
+
+@njit(cache=True)
+def _jacobian_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW):
+    f0 = _f_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW)
+    A = np.empty((12, 12))
+    for i in range(12):
+        xp = x.copy()
+        xp[i] += 1e-6
+        A[:, i] = (_f_kernel(xp, tau, M_inv, M_RB, M_A, D_derivs, WB, rW) - f0) / 1e-6
+    return f0, A
 
 
 @dataclass(frozen=True)
@@ -45,18 +73,10 @@ class EKF:
         self.rejected_fixes = 0
         self.n_rejected = 0
 
-    def _f(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        eta, nu = x[:6], x[6:]
-        return np.concatenate([J(eta) @ nu, self.model.nu_dot(eta, nu, tau)])
-
-    def _jacobian(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        f0 = self._f(x, tau)
-        A = np.empty((12, 12))
-        for i in range(12):
-            d = np.zeros(12)
-            d[i] = 1e-6
-            A[:, i] = (self._f(x + d, tau) - f0) / 1e-6
-        return A
+    def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = self.model
+        return _jacobian_kernel(np.ascontiguousarray(x, dtype=float), np.asarray(tau, dtype=float),
+                                m.M_inv, m.M_RB, m.M_A, m.params.D_derivs, m.WB, m.rW)
 
     def _update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray,
                 gate: bool = False) -> bool:
@@ -73,9 +93,9 @@ class EKF:
     def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
         dt = t - self.t
         if dt > 0:
-            A = self._jacobian(self.x, tau)
+            f0, A = self._f_and_jacobian(self.x, tau)
             F = np.eye(12) + A * dt
-            self.x = self.x + dt * self._f(self.x, tau)
+            self.x = self.x + dt * f0
             self.x[3:6] = wrap_angle(self.x[3:6])
             self.P = F @ self.P @ F.T + self.Qc * dt
             self.t = t
