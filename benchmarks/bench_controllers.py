@@ -52,7 +52,7 @@ def main() -> None:
                                                                adaptive_Q=np.ones(6))),
         "underactuated PCH + LOS": UnderactuatedPCH(m, UnderactuatedGains(5.0, 50.0, np.array([5.0, 0, 40, 0, 30, 30]))),
         "backstepping (3 alpha evals)": Backstepping(m, BacksteppingGains(5.0, np.array([500.0, 1000, 1000]),
-                                                                       np.array([10.0, 10]), np.array([-0.2, 0, 0])), traj),
+                                                                       np.array([10.0, 10]), np.array([-0.2, 0, 0]))),
     }
     con = Console(width=120)
     t = Table(title="controller step()")

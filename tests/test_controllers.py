@@ -213,7 +213,7 @@ def test_backstepping_z1_dynamics_eq_3_11_corrected(mares_params):
     m = _decoupled(mares_params)
     traj = Helix((0, 0), 20.0, 2.0, 0.08, SpeedProfile(1.0, 60.0, 800.0))
     k = BacksteppingGains(5.0, np.array([500.0, 1000, 1000]), np.array([10.0, 10]), np.array([-0.2, 0, 0]))
-    bs = Backstepping(m, k, traj)
+    bs = Backstepping(m, k)
     eta = np.array([19.0, 3.0, 4.0, 0.1, -0.1, 1.8])
     nu = np.array([0.8, 0.1, -0.05, 0.05, 0.03, 0.06])
     tau = np.array([5.0, 0, 0, 0, 1.0, -0.5])
@@ -246,7 +246,7 @@ def test_backstepping_tracks_in_ideal_conditions(mares_params):
     m = _decoupled(mares_params)
     traj = Helix((0, 0), 20.0, 2.0, 0.08, SpeedProfile(1.0, 60.0, 800.0))
     k = BacksteppingGains(5.0, np.array([500.0, 1000, 1000]), np.array([10.0, 10]), np.array([-0.2, 0, 0]))
-    res, log = closed_loop(m, Backstepping(m, k, traj), traj, 60.0, np.array([20.0, 0, 2, 0, 0, np.pi / 2]),
+    res, log = closed_loop(m, Backstepping(m, k), traj, 60.0, np.array([20.0, 0, 2, 0, 0, np.pi / 2]),
                            rate=500.0)
     assert res.diverged_at is None
     err = np.linalg.norm(res.position[-1] - traj(60.0).eta[:3])

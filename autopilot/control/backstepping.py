@@ -24,14 +24,13 @@ the design assumes.
 alpha_dot: alpha depends on (eta, nu, t) through eta_d..eta_d_ddot, so alpha_dot needs the
 third derivative of the reference (C^3). It is computed as a central difference of alpha
 along the model's own vector field: (alpha(x + eps x_dot, t + eps) - alpha(x - eps x_dot,
-t - eps)) / 2 eps, with x_dot = (J nu, M^-1 (tau_prev + rhs)) and the reference evaluated at
-t +- eps. No measured accelerations are differentiated.
+t - eps)) / 2 eps, with x_dot = (J nu, M^-1 (tau_prev + rhs)) and the reference moved to
+t +- eps by its Taylor series (eta_d, its first three derivatives), so the difference of the
+reference acceleration is exactly eta_d_dddot. No measured accelerations are differentiated.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
@@ -83,12 +82,17 @@ class BacksteppingGains:
             raise ValueError("backstepping gains must be positive")
 
 
+def _shift(ref: Reference, h: float) -> Reference:
+    """The reference at t + h from its derivatives at t (third-order Taylor series)."""
+    p, v, a, j = ref.eta, ref.eta_dot, ref.eta_ddot, ref.eta_dddot
+    return Reference(p + h * v + h * h / 2 * a + h ** 3 / 6 * j, v + h * a + h * h / 2 * j,
+                     a + h * j, j)
+
+
 class Backstepping:
-    def __init__(self, model: VehicleModel, gains: BacksteppingGains,
-                 trajectory: Callable[[float], Reference]) -> None:
+    def __init__(self, model: VehicleModel, gains: BacksteppingGains) -> None:
         self.model = model
         self.k = gains
-        self.traj = trajectory
         M = model.M
         self.M1 = M[:3, :3].copy()
         self.M1_inv = np.linalg.inv(self.M1)
@@ -123,8 +127,8 @@ class Backstepping:
         eta_dot = J(eta) @ nu
         nu_dot = m.M_inv @ (self.tau_prev + rhs)
         eps = k.fd_eps
-        a_p = self._alpha(eta + eps * eta_dot, nu + eps * nu_dot, self.traj(t + eps))[0]
-        a_m = self._alpha(eta - eps * eta_dot, nu - eps * nu_dot, self.traj(t - eps))[0]
+        a_p = self._alpha(eta + eps * eta_dot, nu + eps * nu_dot, _shift(ref, eps))[0]
+        a_m = self._alpha(eta - eps * eta_dot, nu - eps * nu_dot, _shift(ref, -eps))[0]
         alpha_dot = (a_p - a_m) / (2 * eps)
         beta = rhs[4:6] - self.M2qr @ alpha_dot[1:] + B_nu[:, 1:].T @ (self.M1 @ phi)
         u2 = -(beta + k.K_z2 * z2)                                     # eq 3.22, G2 = I

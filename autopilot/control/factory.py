@@ -13,7 +13,7 @@ from .underactuated import DOF, UnderactuatedGains, UnderactuatedPCH
 TYPES = ("pch", "underactuated_pch", "backstepping")
 
 
-def build_controller(sec: Section, model: VehicleModel, trajectory) -> SafeController:
+def build_controller(sec: Section, model: VehicleModel) -> SafeController:
     kind = sec.string("type", choices=TYPES)
     try:
         if kind == "pch":
@@ -42,7 +42,7 @@ def build_controller(sec: Section, model: VehicleModel, trajectory) -> SafeContr
                 k_e=sec.number("k_e", positive=True), K_phi=sec.vector("K_phi", 3),
                 K_z2=sec.vector("K_z2", 2), delta=sec.vector("delta", 3),
                 fd_eps=sec.number("fd_eps", "s", default=1e-3, positive=True))
-            inner = Backstepping(model, gains, trajectory)
+            inner = Backstepping(model, gains)
     except ConfigError:
         raise
     except ValueError as exc:
