@@ -98,7 +98,6 @@ class Backstepping:
         self.M1_inv = np.linalg.inv(self.M1)
         self.M1_sq = self.M1 @ self.M1
         self.M2qr = M[4:6, 4:6].copy()
-        self.g1 = np.array([1.0, 0.0, 0.0])
         self.allocate = Allocator(model.params.thrusters, [DOF["surge"], DOF["pitch"], DOF["yaw"]])
         self.tau_prev = np.zeros(6)
 

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from vehicle.dynamics import body_accel, matvec
-from vehicle.kinematics import J, wrap_angle  # noqa: F401  (J used in the kernel)
+from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 from vehicle.model import VehicleModel
 
