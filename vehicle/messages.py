@@ -1,13 +1,26 @@
-"""Message types shared by the plant, the sensors, the autopilot and (later) the buses.
+"""Message types shared by the plant, the sensors, the autopilot and the buses.
 
-Every sensor sample carries the time it was measured (``t_meas``) and the time it becomes
-available to the autopilot (``t_avail`` = t_meas + latency). Times are simulation seconds.
+Every message carries a measurement (or command) time ``t`` / ``t_meas`` in simulation
+seconds, a sequence number ``seq`` (per sender and topic) and the vehicle id. Arrays are
+copied and made read-only on construction, so a message can be handed between threads and
+kept in logs without being changed behind the holder's back.
+
+``t_avail`` is not sent on a wire: a sensor model sets it to the time the sample is released
+(t_meas + latency); a receiver sets it to its own arrival stamp when it decodes the sample.
+The wire layouts (zenoh payloads, CAN frames) are defined once in ``bus/wire.py``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def _frozen(obj, *names: str) -> None:
+    for name in names:
+        a = np.array(getattr(obj, name), dtype=float)
+        a.flags.writeable = False
+        object.__setattr__(obj, name, a)
 
 
 @dataclass(frozen=True)
@@ -18,7 +31,12 @@ class InsSample:
     omega: np.ndarray        # rad/s, body rates (p, q, r)
     velocity: np.ndarray     # m/s, body linear velocity (u, v, w)
     position_dr: np.ndarray  # m, NED dead-reckoned position (drifts)
+    seq: int = 0
+    vehicle: int = 0
     kind: str = "ins"
+
+    def __post_init__(self) -> None:
+        _frozen(self, "euler", "omega", "velocity", "position_dr")
 
 
 @dataclass(frozen=True)
@@ -26,6 +44,8 @@ class DepthSample:
     t_meas: float
     t_avail: float
     depth: float             # m, positive down
+    seq: int = 0
+    vehicle: int = 0
     kind: str = "depth"
 
 
@@ -35,7 +55,12 @@ class BeaconFix:
     t_avail: float           # time the fix reaches the vehicle (acoustic travel + processing)
     position: np.ndarray     # m, NED
     sigma: float             # m, the sensor's stated 1-sigma (range-dependent)
+    seq: int = 0
+    vehicle: int = 0
     kind: str = "beacon"
+
+    def __post_init__(self) -> None:
+        _frozen(self, "position")
 
 
 SensorSample = InsSample | DepthSample | BeaconFix
@@ -43,8 +68,21 @@ SensorSample = InsSample | DepthSample | BeaconFix
 
 @dataclass(frozen=True)
 class ThrusterCommand:
+    """Thruster forces for one control tick: N, one per thruster, never a generalised force.
+
+    ``tick`` is the control tick k that produced it (the lockstep handshake matches on it);
+    ``t`` is that tick's time.
+    """
+
     t: float
-    forces: np.ndarray       # N, one per thruster (or 6 generalised forces for the ideal actuator)
+    tick: int
+    thrust: np.ndarray       # N, (n_thr,)
+    seq: int = 0
+    vehicle: int = 0
+    kind: str = "thrusters"
+
+    def __post_init__(self) -> None:
+        _frozen(self, "thrust")
 
 
 @dataclass(frozen=True)
@@ -59,6 +97,7 @@ class PlantState:
     thrust: np.ndarray       # N, actual thruster forces (empty for the ideal actuator)
     tau: np.ndarray          # generalised actuator force applied (6)
     b: np.ndarray            # current bias (6)
+    kind: str = "truth"
 
     @property
     def eta(self) -> np.ndarray:
