@@ -64,10 +64,11 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
         "stable": sim.diverged_at is None and res.faults == 0,
     }
     if "est_eta" in log:
-        ee, te = log["est_eta"], log["true_eta"]
+        ee = log["est_eta"]
+        te = np.hstack([sim.position[idx], sim.euler[idx]])     # truth at the control times
         e_pos = np.linalg.norm(ee[:, :3] - te[:, :3], axis=1)
         e_h = np.linalg.norm(ee[:, :2] - te[:, :2], axis=1)
-        e_v = np.linalg.norm(log["est_nu"][:, :3] - log["true_nu"][:, :3], axis=1)
+        e_v = np.linalg.norm(log["est_nu"][:, :3] - sim.nu[idx, :3], axis=1)
         e_a = np.linalg.norm(wrap_angle(ee[:, 3:] - te[:, 3:]), axis=1)
         m.update({
             "est_rms_pos_error_m": _rms(e_pos[after_c]),

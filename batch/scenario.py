@@ -88,6 +88,13 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         raise top.error("sensors", "a scenario with an observer needs a sensor suite")
     if top.has("controller") and not top.has("reference"):
         raise top.error("reference", "a scenario with a controller needs a reference")
+    if top.has("controller"):
+        from plant_sim.simulate import control_steps
+        rate = top.section("controller").number("rate", "Hz", default=50.0, positive=True)
+        try:
+            control_steps(1.0 / rate, plant.number("dt", "s", default=0.005, positive=True, hi=0.1))
+        except ValueError as exc:
+            raise top.section("controller").error("rate", str(exc)) from None
     for other in cmd.data:
         if other != key:
             raise cmd.error(str(other), f"with actuator '{actuator}' the command is '{key}'")

@@ -60,7 +60,7 @@ def main() -> None:
     t.add_column("us/step", justify="right")
     t.add_column("us/step with SafeController", justify="right")
     for name, c in ctrls.items():
-        t.add_row(name, f"{per_step(c, traj):.1f}", f"{per_step(SafeController(c, 4), traj):.1f}")
+        t.add_row(name, f"{per_step(c, traj):.1f}", f"{per_step(SafeController(c), traj):.1f}")
     con.print(t)
     sc = load_scenario(ROOT / "configs" / "scenarios" / "ch5_spiral.yaml")
     run_closed_loop(sc, duration=2.0)                    # warm-up

@@ -47,6 +47,18 @@ def euler_from_quaternions(q: np.ndarray) -> np.ndarray:
     return np.column_stack([phi, theta, psi])
 
 
+def control_steps(control_dt: float, dt: float) -> int:
+    """Plant steps per control period; the period must be a whole number of plant steps
+    (else the law would be told 1/rate while the command is held for another time)."""
+    k = control_dt / dt
+    n = int(round(k))
+    if n < 1 or abs(k - n) > 1e-6 * max(1.0, k):
+        raise ValueError(f"the control period {control_dt:g} s is not a whole number of plant "
+                         f"steps of {dt:g} s (control rate {1 / control_dt:g} Hz, plant rate "
+                         f"{1 / dt:g} Hz)")
+    return n
+
+
 def simulate(plant: Plant, duration: float, command: Command,
              sensors: dict[str, PeriodicSensor] | None = None, control_dt: float | None = None,
              progress: Callable[[float], None] | None = None,
@@ -63,7 +75,7 @@ def simulate(plant: Plant, duration: float, command: Command,
     n = int(round(duration / plant.dt))
     if n < 1:
         raise ValueError(f"duration {duration} s is shorter than one plant step ({plant.dt} s)")
-    every = 1 if control_dt is None else max(1, int(round(control_dt / plant.dt)))
+    every = 1 if control_dt is None else control_steps(control_dt, plant.dt)
     X = np.empty((n + 1, plant.x.size))
     U = np.zeros((n + 1, plant.n_u))
     Bs = np.empty((n + 1, 6))
@@ -73,7 +85,7 @@ def simulate(plant: Plant, duration: float, command: Command,
     samples: dict[str, list[SensorSample]] = {k: [] for k in sensors}
     const = None if callable(command) else np.asarray(command, dtype=float)
     u = const
-    next_sensor = min((s.next_event for s in sensors.values()), default=np.inf)
+    suite = SensorSuite(sensors)
     report_every = max(1, n // 200)
     wall0 = time.perf_counter()
     diverged_at = None
@@ -87,27 +99,52 @@ def simulate(plant: Plant, duration: float, command: Command,
             diverged_at, last = plant.t, k
             break
         T[k + 1], X[k + 1], U[k + 1], Bs[k + 1] = plant.t, plant.x, u, plant.current.b
-        if plant.t + 1e-9 >= next_sensor:
-            truth = plant.state
-            for name, s in sensors.items():
-                new = s.poll(truth)
-                if new:
-                    samples[name].extend(new)
-                    if on_samples is not None:
-                        on_samples(new)
-            next_sensor = min(s.next_event for s in sensors.values())
+        new = suite.poll(plant)
+        if new:
+            for smp in new:
+                samples[smp.kind].append(smp)
+            if on_samples is not None:
+                on_samples(new)
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(plant.t)
     wall = time.perf_counter() - wall0
     T, X, U, Bs = T[:last + 1], X[:last + 1], U[:last + 1], Bs[:last + 1]
+    return result_from_history(plant, T, X, U, Bs, samples, wall, diverged_at)
+
+
+def result_from_history(plant: Plant, T: np.ndarray, X: np.ndarray, U: np.ndarray, Bs: np.ndarray,
+                        samples: dict[str, list[SensorSample]] | None = None, wall: float = 0.0,
+                        diverged_at: float | None = None) -> SimResult:
+    """A SimResult from recorded plant rows (time, state, held command, current bias): used by
+    ``simulate`` and to read back the plant process's log."""
     quat = X[:, 3:7]
     thrust = X[:, 13:]
+    thr = plant.model.params.thrusters
     if plant.ideal:
         tau = U.copy()
-    elif plant.model.params.thrusters.time_constant > 0:
-        tau = thrust @ plant.model.params.thrusters.B_T.T
+    elif thr.time_constant > 0:
+        tau = thrust @ thr.B_T.T
     else:
-        tau = plant.model.params.thrusters.saturate(U) @ plant.model.params.thrusters.B_T.T
+        tau = thr.saturate(U) @ thr.B_T.T
     return SimResult(t=T, position=X[:, 0:3], quaternion=quat, euler=euler_from_quaternions(quat),
-                     nu=X[:, 7:13], thrust=thrust, tau=tau, u=U, b=Bs, samples=samples,
+                     nu=X[:, 7:13], thrust=thrust, tau=tau, u=U, b=Bs, samples=samples or {},
                      wall_time_s=wall, diverged_at=diverged_at)
+
+
+class SensorSuite:
+    """The sensors polled together after each plant step (in a fixed order: ins, depth,
+    beacon as configured), cheaply skipped until the next one has something to do."""
+
+    def __init__(self, sensors: dict[str, PeriodicSensor]) -> None:
+        self.sensors = sensors
+        self._next = min((s.next_event for s in sensors.values()), default=np.inf)
+
+    def poll(self, plant: Plant) -> list[SensorSample]:
+        if plant.t + 1e-9 < self._next:
+            return []
+        truth = plant.state
+        out: list[SensorSample] = []
+        for s in self.sensors.values():
+            out.extend(s.poll(truth))
+        self._next = min(s.next_event for s in self.sensors.values())
+        return out

@@ -11,7 +11,11 @@ from autopilot.control.adaptive import l2_damping, theta_hat_dot
 from autopilot.control.backstepping import Backstepping, BacksteppingGains
 from autopilot.control.base import ControlOutput, SafeController
 from autopilot.control.pch import PCHController, PCHGains
-from autopilot.control.underactuated import Allocator, UnderactuatedGains, UnderactuatedPCH
+from autopilot.allocation import PriorityAllocator
+from autopilot.core import Actuation
+from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
+from autopilot.guidance.guidance import LOSGuidance
+from autopilot.guidance.los import LineOfSight
 from autopilot.guidance import Helix, Reference, SpeedProfile
 from plant_sim import CurrentConfig, Plant, simulate
 from vehicle.kinematics import J, J1, S
@@ -26,15 +30,25 @@ def fixed_ref(eta_d):
     return lambda t: Reference(np.asarray(eta_d, float), z, z, z)
 
 
+def actuation(model, ctrl):
+    """The autopilot's allocation stage for a law on the ideal actuator."""
+    thr = model.params.thrusters
+    alloc = PriorityAllocator(thr, list(ctrl.actuated)) if ctrl.actuated is not None else None
+    return Actuation(thr, True, alloc)
+
+
 def closed_loop(model, ctrl, ref, duration, eta0, nu0=(0,) * 6, rate=200.0, current=None, plant_model=None):
     plant = Plant(plant_model or model, dt=0.005, actuator="ideal", current=current, seed=2)
     plant.reset(position=eta0[:3], euler=eta0[3:], nu=nu0)
     log = []
+    act = actuation(model, ctrl)
 
     def cmd(t, s):
         out = ctrl.step(t, s.eta, s.nu, ref(t), 1.0 / rate)
+        u, applied = act.command(out.tau)
+        ctrl.applied(applied)
         log.append((t, out.H_s, s.nu.copy(), s.b.copy(), out.tau.copy()))
-        return out.tau
+        return u
     res = simulate(plant, duration, cmd, control_dt=1.0 / rate)
     return res, log
 
@@ -127,7 +141,7 @@ def test_l2_term_is_unstable_under_a_slow_zero_order_hold(mares):
     eta0 = np.array([10.0, 0.0, 10.0, 0.01, 0.0, np.pi / 2])
     slow = PCHController(mares, PCHGains(Q6, DA6, form="tracking", gamma=0.1))
     fast = PCHController(mares, PCHGains(Q6, DA6, form="tracking", gamma=0.1))
-    res_s, _ = closed_loop(mares, SafeController(slow, 4), traj, 20.0, eta0, rate=50.0)
+    res_s, _ = closed_loop(mares, SafeController(slow), traj, 20.0, eta0, rate=50.0)
     res_f, _ = closed_loop(mares, fast, traj, 20.0, eta0, rate=200.0)
     assert res_s.diverged_at is not None or np.abs(res_s.euler[:, 0]).max() > 1.0
     assert res_f.diverged_at is None and np.abs(res_f.euler[:, 0]).max() < 0.05
@@ -179,10 +193,9 @@ def test_underactuated_never_commands_sway_or_roll(mares):
     g = UnderactuatedGains(5.0, 50.0, np.array([5.0, 0, 40, 0, 30, 30]))
     c = UnderactuatedPCH(mares, g)
     traj = Helix((0, 0), 20.0, 25.0, 0.0, SpeedProfile(1.0, 30.0, 300.0))
-    out = c.step(50.0, np.array([15.0, -5.0, 22.0, 0.05, 0.1, 0.3]),
-                 np.array([0.5, 0.1, 0.0, 0.02, 0.0, 0.01]), traj(50.0), 0.02)
-    B = mares.params.thrusters.B_T
-    assert np.allclose(out.tau, B @ out.thrust)
+    eta = np.array([15.0, -5.0, 22.0, 0.05, 0.1, 0.3])
+    _, desired = LOSGuidance(traj, LineOfSight())(50.0, eta)
+    out = c.step(50.0, eta, np.array([0.5, 0.1, 0.0, 0.02, 0.0, 0.01]), desired, 0.02)
     assert out.tau[1] == 0.0 and out.tau[3] == 0.0
     assert out.eta_d[3] == pytest.approx(0.05)                      # phi_d = phi
     with pytest.raises(ValueError, match="eq 5.19"):
@@ -191,7 +204,7 @@ def test_underactuated_never_commands_sway_or_roll(mares):
 
 def test_allocation_keeps_yaw_under_surge_saturation(mares):
     thr = mares.params.thrusters
-    alloc = Allocator(thr, [0, 2, 4, 5])
+    alloc = PriorityAllocator(thr, [0, 2, 4, 5])
     f = alloc(np.array([200.0, 0, 0, 0, 0, 5.0]))                  # surge demand far too big
     assert np.all(f <= thr.f_max + 1e-9) and np.all(f >= thr.f_min - 1e-9)
     tau = thr.B_T @ f
@@ -256,6 +269,8 @@ def test_backstepping_tracks_in_ideal_conditions(mares_params):
 
 
 class _Boom:
+    actuated = None
+
     def step(self, t, eta, nu, ref, dt):
         if t > 1.0:
             raise FloatingPointError("overflow")
@@ -263,11 +278,11 @@ class _Boom:
 
 
 def test_safe_controller_replaces_non_finite_output():
-    sc = SafeController(_Boom(), 4)
+    sc = SafeController(_Boom())
     ref = fixed_ref(np.zeros(6))(0.0)
     assert np.all(sc.step(0.0, np.zeros(6), np.zeros(6), ref, 0.02).tau == 1.0)
     out = sc.step(0.7, np.zeros(6), np.zeros(6), ref, 0.02)
-    assert np.all(out.tau == 0) and np.all(out.thrust == 0) and sc.n_faults == 1
+    assert np.all(out.tau == 0) and sc.n_faults == 1
     out = sc.step(2.0, np.zeros(6), np.zeros(6), ref, 0.02)
     assert np.all(out.tau == 0) and sc.n_faults == 2 and "overflow" in sc.last_fault
     out = sc.step(0.0, np.array([np.nan] + [0.0] * 5), np.zeros(6), ref, 0.02)

@@ -105,8 +105,9 @@ def test_lyapunov_observer_error_decays_at_the_designed_rate():
     sc = load_scenario(S / "ch6_lyapunov_observer.yaml", over)
     res = run_closed_loop(sc)
     L = res.log
-    e = np.linalg.norm(L["est_eta"][:, :2] - L["true_eta"][:, :2], axis=1)
     t = L["t"]
+    idx = np.searchsorted(res.sim.t, t - 1e-9)
+    e = np.linalg.norm(L["est_eta"][:, :2] - res.sim.position[idx, :2], axis=1)
     w = (t >= 5.0) & (t <= 60.0)
     rate = -np.polyfit(t[w], np.log(e[w]), 1)[0]
     assert e[0] == pytest.approx(5.0)

@@ -41,7 +41,7 @@ from vehicle.kinematics import J, J1, S
 from vehicle.model import VehicleModel
 
 from .base import ControlOutput
-from .underactuated import DOF, Allocator
+from .underactuated import DOF
 
 
 @njit(cache=True)
@@ -98,7 +98,7 @@ class Backstepping:
         self.M1_inv = np.linalg.inv(self.M1)
         self.M1_sq = self.M1 @ self.M1
         self.M2qr = M[4:6, 4:6].copy()
-        self.allocate = Allocator(model.params.thrusters, [DOF["surge"], DOF["pitch"], DOF["yaw"]])
+        self.actuated = (DOF["surge"], DOF["pitch"], DOF["yaw"])
         self.tau_prev = np.zeros(6)
 
     def reset(self) -> None:
@@ -132,11 +132,11 @@ class Backstepping:
         beta = rhs[4:6] - self.M2qr @ alpha_dot[1:] + B_nu[:, 1:].T @ (self.M1 @ phi)
         u2 = -(beta + k.K_z2 * z2)                                     # eq 3.22, G2 = I
         tau = np.array([alpha[0], 0.0, 0.0, 0.0, u2[0], u2[1]])
-        f = self.allocate(tau)
-        thr = m.params.thrusters
-        self.tau_prev = thr.B_T @ thr.saturate(f)      # what the thrusters can actually apply
         V3 = (0.5 * float(e @ e) + 0.5 * float(phi @ self.M1_sq @ phi)
               + 0.5 * float(z2 @ self.M2qr @ z2))
-        return ControlOutput(tau=thr.B_T @ f, thrust=f, H_s=V3, eta_d=ref.eta,
-                             extra={"alpha": alpha})
+        return ControlOutput(tau=tau, H_s=V3, eta_d=ref.eta, extra={"alpha": alpha})
+
+    def applied(self, tau: np.ndarray) -> None:
+        """The force the thrusters can actually apply, B_T sat(f) (used in alpha_dot)."""
+        self.tau_prev = np.array(tau, dtype=float)
 

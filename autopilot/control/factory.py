@@ -33,9 +33,7 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
                 raise sec.error("actuated", f"expected a list of axes from {list(DOF)}")
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
-                D_a=sec.vector("D_a", 6), actuated=tuple(act),
-                los_look_ahead=sec.number("los_look_ahead", "m", default=3.0, nonneg=True),
-                los_min_distance=sec.number("los_min_distance", "m", default=0.5, positive=True))
+                D_a=sec.vector("D_a", 6), actuated=tuple(act))
             inner = UnderactuatedPCH(model, gains)
         else:
             gains = BacksteppingGains(
@@ -47,4 +45,4 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
         raise
     except ValueError as exc:
         raise sec.error("type", f"invalid {kind} gains: {exc}") from None
-    return SafeController(inner, model.params.thrusters.n)
+    return SafeController(inner)

@@ -75,6 +75,7 @@ class PCHController:
     """Stages 1-3 of chapter 4 on the nominal model (fully actuated: outputs tau)."""
 
     G1 = np.vstack([np.zeros((6, 6)), np.eye(6)])   # eq 4.4
+    actuated = None                                  # fully actuated: least-squares allocation
 
     def __init__(self, model: VehicleModel, gains: PCHGains) -> None:
         self.model = model
@@ -111,3 +112,6 @@ class PCHController:
             self.theta_hat = self.theta_hat + dt * theta_hat_dot(self.G1, Phi_T, np.diag(k.adaptive_Q), grad_Hs)
             extra["theta_hat"] = self.theta_hat.copy()
         return ControlOutput(tau=tau, H_s=H_s, eta_d=ref.eta, extra=extra)
+
+    def applied(self, tau: np.ndarray) -> None:
+        """The law keeps no memory of the applied force."""

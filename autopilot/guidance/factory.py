@@ -5,6 +5,8 @@ import numpy as np
 
 from vehicle.config import Section
 
+from .guidance import Guidance, LOSGuidance, TrajectoryGuidance, Trajectory
+from .los import LineOfSight
 from .trajectories import Helix, SpeedProfile, Waypoints
 
 TYPES = ("circle", "helix", "waypoints")
@@ -36,3 +38,16 @@ def build_reference(sec: Section, duration: float):
     z_max = sec.number("z_max", "m", default=1e9)
     return Helix(center, radius, sec.number("z0", "m"), sec.number("slope", "m/m"), speed, phase,
                  z_max=z_max)
+
+
+def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
+    """LOS attitude for the underactuated laws of chapter 5 (its guard parameters live in the
+    controller section: ``los_look_ahead``, ``los_min_distance``); the trajectory otherwise."""
+    if controller.string("type") != "underactuated_pch":
+        return TrajectoryGuidance(trajectory)
+    try:
+        los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
+                          controller.number("los_min_distance", "m", default=0.5, positive=True))
+    except ValueError as exc:
+        raise controller.error("los_look_ahead", str(exc)) from None
+    return LOSGuidance(trajectory, los)

@@ -8,7 +8,7 @@ seed: 6
 duration: 800.0
 t_settle: 100.0
 t_metrics_end: 740.0             # s, before the final speed ramp (LOS to a stopping point)
-plant: {dt: 0.002, actuator: ideal}
+plant: {dt: 0.001, actuator: ideal}   # 5 plant steps per 200 Hz control tick (0.002 s did not divide it)
 initial: {position: [20.0, 0.0, 2.0], euler_deg: [0, 0, 90]}   # on the path
 reference:
   type: helix

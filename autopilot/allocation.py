@@ -1,0 +1,67 @@
+"""Thruster allocation, the one place where a generalised force becomes thruster forces.
+
+Three stages, chosen by what the law actuates and by the actuator (``build_allocation``):
+- ``PriorityAllocator``: laws with an actuated subset (underactuated PCH, backstepping). Rows
+  the thrusters reach but the law does not actuate are commanded to zero, and attitude
+  moments have priority over the translational request when the thrusters saturate.
+- ``PseudoInverse``: fully actuated laws (chapter 4 PCH) on thrusters; least squares.
+- ``Identity``: a fully actuated law on the ideal 6-DOF actuator.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vehicle.thrusters import ThrusterGeometry
+
+
+class PriorityAllocator:
+    """Thruster forces for a generalised force on the actuated axes, saturation-aware.
+
+    Rows the thrusters reach but the controller does not actuate (heave in the 3-DOF case)
+    are commanded to zero; least squares (pseudo-inverse) over the reachable rows. Attitude
+    moments have priority: when the request does not fit in the thruster limits, the
+    translational part (surge, heave) is scaled down by the largest factor s in [0, 1] that
+    fits, so a large position error cannot use up the tail thrusters' differential (yaw).
+    """
+
+    def __init__(self, thrusters: ThrusterGeometry, actuated_idx: list[int],
+                 priority: bool = True) -> None:
+        B = thrusters.B_T
+        self.rows = [i for i in range(6) if np.any(np.abs(B[i]) > 1e-12)]
+        missing = [i for i in actuated_idx if i not in self.rows]
+        if missing:
+            raise ValueError(f"thrusters cannot act on axes {missing}")
+        self.actuated = list(actuated_idx)
+        self.pinv = np.linalg.pinv(B[self.rows])
+        self.f_min, self.f_max = thrusters.f_min, thrusters.f_max
+        self.priority = priority
+        self._lo = np.array([1.0 if (i in self.actuated and i < 3) else 0.0 for i in self.rows])
+        self._hi = np.array([1.0 if (i in self.actuated and i >= 3) else 0.0 for i in self.rows])
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """Thruster forces (n_thr,) for the requested generalised force."""
+        want = tau[self.rows]
+        if not self.priority:
+            return self.pinv @ (want * (self._lo + self._hi))
+        f_hi = self.pinv @ (want * self._hi)
+        f_lo = self.pinv @ (want * self._lo)
+        f = f_hi + f_lo
+        if np.all(f <= self.f_max) and np.all(f >= self.f_min):
+            return f
+        s = 1.0                                  # largest s with f_min <= f_hi + s f_lo <= f_max
+        for a, b in zip(f_hi, f_lo):
+            if b > 1e-12:
+                s = min(s, (self.f_max - a) / b)
+            elif b < -1e-12:
+                s = min(s, (self.f_min - a) / b)
+        return f_hi + max(0.0, s) * f_lo
+
+
+class PseudoInverse:
+    """Least-squares thruster forces (components outside the range of B_T are ignored)."""
+
+    def __init__(self, thrusters: ThrusterGeometry) -> None:
+        self.thrusters = thrusters
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        return self.thrusters.allocate(tau)

@@ -1,0 +1,156 @@
+"""The autopilot object: observer -> guidance -> controller -> allocation, one control tick at
+a time. The batch runner and the autopilot process both drive this object and nothing else
+assembles those parts.
+
+Contract:
+- ``feed(samples)`` hands it time-stamped sensor samples (any order; they are sorted by
+  measurement time when the tick uses them);
+- ``step(t)`` runs one control tick at time t and returns the actuator command (thruster
+  forces in N, or the generalised force for the ideal actuator);
+- it never sees the truth: the observer starts from a configured launch pose, and the plant
+  state reaches it only as sensor samples. ``step(t, feedback=(eta, nu))`` exists for the
+  batch state-feedback studies ("case 1" of chapter 6); the processes never pass it.
+The applied generalised force the observers and the laws are told is the command through
+the thruster saturation (the thrusters' lag is not modelled here).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Protocol
+
+import numpy as np
+
+from autopilot.control.base import SafeController
+from autopilot.guidance.guidance import Guidance
+from autopilot.observers.base import Estimate
+from vehicle.messages import SensorSample
+from vehicle.thrusters import ThrusterGeometry
+
+_RANK = {"ins": 0, "depth": 1, "beacon": 2}
+
+
+def canonical_order(samples: list[SensorSample]) -> list[SensorSample]:
+    """Samples sorted by (t_meas, sensor, seq): the same order in-process and over a bus."""
+    return sorted(samples, key=lambda s: (s.t_meas, _RANK.get(s.kind, 9), s.seq))
+
+
+class LogSink(Protocol):
+    def append(self, **row: Any) -> None: ...
+
+
+class Observer(Protocol):
+    def update(self, t: float, samples: list[SensorSample], tau: np.ndarray) -> Estimate: ...
+
+    def counters(self) -> dict[str, int]: ...
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """How a law's generalised force reaches the actuator."""
+
+    thrusters: ThrusterGeometry
+    ideal: bool                  # ideal 6-DOF actuator: the command is a generalised force
+    allocate: Any | None         # allocation stage (None: ideal actuator, fully actuated law)
+
+    def command(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(command sent, generalised force the thrusters can apply) for a law's tau.
+
+        A law with an actuated subset is allocated to the thrusters even on the ideal actuator
+        (which then receives B_T f), so it sees the same thruster limits in both cases."""
+        thr = self.thrusters
+        if self.allocate is None:
+            return tau, tau
+        f = self.allocate(tau)
+        if self.ideal:
+            return thr.B_T @ f, thr.B_T @ thr.saturate(f)
+        return f, thr.B_T @ thr.saturate(f)
+
+    def applied(self, u: np.ndarray) -> np.ndarray:
+        """The generalised force the actuator applies for command u (saturation, no lag)."""
+        return u if self.ideal else self.thrusters.B_T @ self.thrusters.saturate(u)
+
+    def zero(self) -> np.ndarray:
+        return np.zeros(6 if self.ideal else self.thrusters.n)
+
+
+class Autopilot:
+    def __init__(self, observer: Observer | None, guidance: Guidance, controller: SafeController,
+                 actuation: Actuation, period: float, log: LogSink) -> None:
+        self.observer = observer
+        self.guidance = guidance
+        self.ctrl = controller
+        self.actuation = actuation
+        self.period = float(period)
+        self.log = log
+        self._pending: list[SensorSample] = []
+        self._tau_applied = np.zeros(6)
+        self.estimate: Estimate | None = None
+        self.n_ticks = 0
+        self.n_bad_command = 0
+
+    def feed(self, samples: Iterable[SensorSample]) -> None:
+        self._pending.extend(samples)
+
+    def step(self, t: float, feedback: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """One control tick at time t: the command to hold until the next tick."""
+        rec: dict[str, Any] = {}
+        eta = nu = None
+        if self.observer is not None:
+            samples = canonical_order(self._pending) if len(self._pending) > 1 else self._pending
+            est = self.observer.update(t, samples, self._tau_applied)
+            self._pending = []
+            self.estimate = est
+            rec["est_eta"], rec["est_nu"] = est.eta, est.nu
+            eta, nu = est.eta, est.nu
+        if feedback is not None:
+            eta, nu = feedback
+        if eta is None:
+            raise ValueError("an autopilot without an observer needs state feedback")
+        finite = math.isfinite(float(eta.sum()) + float(nu.sum()))
+        ref, desired = self.guidance(t, eta) if finite else (None, None)
+        if ref is None:
+            ref = desired = self.guidance.trajectory(t)       # the law rejects the bad state
+        out = self.ctrl.step(t, eta, nu, desired, self.period)
+        u, applied_model = self.actuation.command(out.tau)
+        if not math.isfinite(float(u.sum())):
+            self.n_bad_command += 1
+            u = self.actuation.zero()
+            applied_model = np.zeros(6)
+        self.ctrl.applied(applied_model)
+        self._tau_applied = self.actuation.applied(u)
+        self.n_ticks += 1
+        rec.update(t=t, eta_d=out.eta_d if out.eta_d is not None else ref.eta, ref_eta=ref.eta,
+                   tau_cmd=out.tau, u_cmd=u, H_s=out.H_s)
+        if "theta_hat" in out.extra:
+            rec["theta_hat"] = out.extra["theta_hat"]
+        self.log.append(**rec)
+        return u
+
+    def safe_command(self) -> np.ndarray:
+        """Zero thrust (safe state)."""
+        self._tau_applied = np.zeros(6)
+        return self.actuation.zero()
+
+    def counters(self) -> dict[str, int]:
+        out = {"ticks": self.n_ticks, "controller_faults": self.ctrl.n_faults,
+               "bad_commands": self.n_bad_command}
+        obs = self.observer
+        if obs is not None:
+            out.update(obs.counters() if hasattr(obs, "counters") else {   # TODO: until merge
+                "rejected_fixes": getattr(obs, "rejected_fixes", 0), "rejected_samples": obs.n_rejected})
+        return out
+
+
+class MemoryLog:
+    """A log kept in memory (batch runs): lists of rows, arrays at the end."""
+
+    def __init__(self) -> None:
+        self._cols: dict[str, list] = {}
+
+    def append(self, **row: Any) -> None:
+        for k, v in row.items():
+            self._cols.setdefault(k, []).append(v)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self._cols.items() if v}

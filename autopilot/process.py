@@ -1,0 +1,219 @@
+"""``python -m autopilot SCENARIO``: the autopilot as its own process.
+
+A fixed-rate loop (the scenario's controller rate, 50 Hz by default; ``--rate`` up to 400 Hz)
+around the autopilot object: drain inbound samples -> observer -> guidance -> controller ->
+allocation -> publish the thruster command. Loop statistics (achieved rate, lateness
+p50/p99/max, compute time, overruns) are written with the log. No sensor data for
+``--sensor-timeout`` s puts it in the safe state (zero thrust), reported; data coming back
+leaves it. The log (``autopilot`` chunks) holds estimates and the law's internal quantities.
+
+Clocks (contract in ../hil/protocol.md): realtime runs its own deadline scheduler on the
+monotonic clock, with the plant's START time as origin; lockstep steps on each Tick(k) once
+every sample it counts has arrived and answers with command(k).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bus.inbox import Inbox
+from bus.transport import open_transport
+from bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control
+from hil.clock import DeadlineScheduler, LoopStats
+from hil.common import ProcessArgs, add_process_args, load_for_process, log_event
+from hil.log import ChunkedLog
+from vehicle.messages import InsSample, ThrusterCommand
+
+from .core import Autopilot, MemoryLog
+from .factory import build_autopilot, launch_pose
+
+
+class AutopilotProcess:
+    def __init__(self, pa: ProcessArgs, sensor_timeout: float, rate: float | None,
+                 phase: float) -> None:
+        self.pa = pa
+        sc = pa.scenario
+        self._warm_up()
+        self.log = ChunkedLog(pa.out, "autopilot", chunk_rows=pa.chunk_rows)
+        self.ap: Autopilot = build_autopilot(sc, self.log)
+        if rate is not None:
+            self.ap.period = 1.0 / rate
+        self.period = self.ap.period
+        self.sensor_timeout = sensor_timeout
+        self.phase = phase
+        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic)
+        self.tr = open_transport(pa.transport, [*SAMPLE_KINDS, "tick", "control"], self.inbox)
+        self.seen = {k: 0 for k in SAMPLE_KINDS}     # newest seq received per sensor topic
+        self.safe = False
+        self.safe_events = 0
+        self.last_sensor_wall = time.monotonic()
+        self.ended = False
+        self._stop = False
+        self.t0: float | None = None
+        self.stats = LoopStats(self.period)
+        self.lockstep_waits = 0
+
+    def _warm_up(self) -> None:
+        """One throwaway tick on a copy: loads/compiles the numba kernels before READY."""
+        ap = build_autopilot(self.pa.scenario, MemoryLog())
+        eta0, nu0 = launch_pose(self.pa.scenario)
+        ap.feed([InsSample(0.0, 0.0, eta0[3:], nu0[3:], nu0[:3], eta0[:3])])
+        ap.step(0.02)
+
+    def _take(self, msgs: list) -> list:
+        """Feed samples to the autopilot; return the other messages."""
+        rest = []
+        for m in msgs:
+            if m.kind in self.seen:
+                self.ap.feed([m])
+                self.seen[m.kind] = max(self.seen[m.kind], m.seq)
+                self.last_sensor_wall = time.monotonic()
+                if self.safe:
+                    self.safe = False
+                    log_event("autopilot", "sensors back: leaving the safe state")
+            elif m.kind == "control" and m.role == PLANT and m.event == END:
+                self.ended = True
+            else:
+                rest.append(m)
+        return rest
+
+    def handshake(self, timeout: float) -> None:
+        """Answer the plant's READY with READY until START (or, in lockstep, the first tick)."""
+        deadline = time.monotonic() + timeout
+        ready_seen = False
+        next_ready = 0.0
+        while True:
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f"no plant START within {timeout:g} s")
+            if ready_seen and now >= next_ready:
+                self.tr.publish(Control(t=0.0, event=READY, role=AUTOPILOT, pid=_pid()))
+                next_ready = now + 0.2
+            for m in self.inbox.drain(timeout=0.05):
+                if m.kind == "control" and m.role == PLANT:
+                    if m.event == READY:
+                        ready_seen = True
+                    elif m.event == START:
+                        self.t0 = m.t
+                        return
+
+    def _check_sensors(self, now: float, t: float) -> bool:
+        if not self.safe and now - self.last_sensor_wall > self.sensor_timeout:
+            self.safe = True
+            self.safe_events += 1
+            log_event("autopilot", f"SAFE: sensor loss (no data for {self.sensor_timeout:g} s) at "
+                      f"t={t:.2f}: zero thrust")
+            self.tr.publish(Control(t=t, event=SAFE, role=AUTOPILOT, pid=_pid()))
+        return self.safe
+
+    def _command(self, t: float, tick: int) -> None:
+        u = self.ap.safe_command() if self.safe else self.ap.step(t)
+        self.tr.publish(ThrusterCommand(t=t, tick=tick, thrust=u))
+
+    def run(self) -> None:
+        self.handshake(self.pa.ready_timeout)
+        log_event("autopilot", f"start: {self.pa.clock}, {self.pa.transport.kind}, "
+                  f"{1 / self.period:g} Hz")
+        self.last_sensor_wall = time.monotonic()
+        if self.pa.clock == "lockstep":
+            self._lockstep()
+        else:
+            self._realtime()
+
+    def _lockstep(self) -> None:
+        pending = []                                   # ticks received, not yet answered
+        while not self._stop and not self.ended:
+            now = time.monotonic()
+            pending += [m for m in self._take(self.inbox.drain(timeout=0.2)) if m.kind == "tick"]
+            if not pending:
+                self._check_sensors(now, float("nan"))
+                continue
+            tick = pending[0]
+            need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon}
+            if any(self.seen[k] < n for k, n in need.items()):
+                self.lockstep_waits += 1               # its samples are still on the way
+                if now - self.last_sensor_wall < self.sensor_timeout:
+                    continue
+                log_event("autopilot", f"tick {tick.tick}: samples missing after "
+                          f"{self.sensor_timeout:g} s; stepping without them")
+            pending.pop(0)
+            self.last_sensor_wall = now
+            if tick.final:
+                break
+            t_start = time.perf_counter()
+            self._command(tick.t, tick.tick)
+            self.stats.tick(now, 0.0, time.perf_counter() - t_start)
+
+    def _realtime(self) -> None:
+        sched = DeadlineScheduler(self.period, t0=self.t0 + self.phase)
+        self.stats = sched.stats
+        while not self._stop and not self.ended:
+            sched.wait()
+            now = time.monotonic()
+            t = now - self.t0
+            self._take(self.inbox.drain())
+            self._check_sensors(now, t)
+            self._command(t, sched.k)
+            sched.done()
+
+    def finish(self) -> dict:
+        self.log.close()
+        out = {"loop": self.stats.summary(), "clock": self.pa.clock,
+               "transport": self.pa.transport.kind, "safe_events": self.safe_events,
+               "lockstep_waits": self.lockstep_waits, "counters": self.ap.counters(),
+               "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
+               "last_fault": self.ap.ctrl.last_fault}
+        (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))
+        return out
+
+    def close(self) -> None:
+        self.tr.close()
+
+
+def _pid() -> int:
+    import os
+    return os.getpid()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="autopilot", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_process_args(ap, listen_default=False)
+    ap.add_argument("--rate", type=float, default=None, help="control rate, Hz (default: the scenario's)")
+    ap.add_argument("--sensor-timeout", type=float, default=1.0,
+                    help="s without sensor data before the safe state (default 1)")
+    ap.add_argument("--phase-ms", type=float, default=1.0,
+                    help="realtime: tick this long after the sensor instants (default 1 ms)")
+    args = ap.parse_args(argv)
+    if args.rate is not None and not 1.0 <= args.rate <= 1000.0:
+        print("autopilot: --rate must be within 1..1000 Hz", file=sys.stderr)
+        return 2
+    pa = load_for_process(args, "autopilot")
+    if pa is None:
+        return 2
+    proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3)
+    signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
+    code = 0
+    try:
+        proc.run()
+    except (TimeoutError, KeyboardInterrupt) as exc:
+        log_event("autopilot", f"stopped: {exc or 'interrupted'}")
+        code = 3
+    finally:
+        stats = proc.finish()
+        proc.close()
+    lp = stats["loop"]
+    log_event("autopilot", f"done: {lp['ticks']} ticks, {lp['rate_hz']:.2f} Hz, lateness p99 "
+              f"{lp['lateness_p99_ms']:.2f} ms, overruns {lp['overruns']}, safe events "
+              f"{stats['safe_events']}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""What the plant and autopilot processes share at their edge: the command-line options,
+loading and validating the scenario for a process run, and event lines on stderr."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from bus.transport import TRANSPORTS, TransportConfig
+from vehicle.config import ConfigError
+
+CLOCKS = ("realtime", "lockstep")
+
+
+@dataclass
+class ProcessArgs:
+    scenario: object           # batch.scenario.Scenario
+    transport: TransportConfig
+    clock: str
+    out: Path
+    ready_timeout: float
+    chunk_rows: int
+    cmd_timeout: float = 0.5
+    truth_every: int = 20
+
+
+def add_process_args(ap: argparse.ArgumentParser, listen_default: bool) -> None:
+    ap.add_argument("scenario", type=Path, help="scenario YAML (configs/scenarios/...)")
+    ap.add_argument("--transport", choices=TRANSPORTS, default="zenoh")
+    ap.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    ap.add_argument("--endpoint", default="tcp/127.0.0.1:7447",
+                    help="zenoh endpoint on loopback (the plant listens, the others connect)")
+    ap.add_argument("--can-interface", default="remote", help="python-can interface (socketcan on a vehicle)")
+    ap.add_argument("--can-channel", default="ws://127.0.0.1:54701/", help="python-can channel")
+    ap.add_argument("--vehicle", type=int, default=0, help="vehicle id (0..255)")
+    ap.add_argument("--out", type=Path, default=None, help="output folder (default runs/<name>-hil)")
+    ap.add_argument("--duration", type=float, default=None, help="override the scenario duration (s)")
+    ap.add_argument("--overrides", default="{}", help="JSON object merged into the scenario")
+    ap.add_argument("--ready-timeout", type=float, default=60.0, help="s to wait for the peer process")
+    ap.add_argument("--chunk-rows", type=int, default=2000, help="rows per log chunk on disk")
+    ap.set_defaults(listen=listen_default)
+
+
+def scenario_overrides(args: argparse.Namespace) -> dict:
+    try:
+        over = json.loads(args.overrides)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"--overrides: not valid JSON ({exc.msg})") from None
+    if not isinstance(over, dict):
+        raise ConfigError("--overrides: expected a JSON object")
+    if args.duration is not None:
+        over["duration"] = args.duration
+    return over
+
+
+def load_for_process(args: argparse.Namespace, role: str) -> ProcessArgs | None:
+    """Scenario + options, validated; None after printing a one-line error."""
+    from autopilot.core import MemoryLog
+    from autopilot.factory import build_autopilot
+    from batch.scenario import load_scenario
+    try:
+        sc = load_scenario(args.scenario, scenario_overrides(args))
+        check_hil_scenario(sc)
+        build_autopilot(sc, MemoryLog())            # the whole scenario is valid before anything runs
+        tc = TransportConfig(kind=args.transport, vehicle=args.vehicle,
+                             n_thr=sc.vehicle.thrusters.n, endpoint=args.endpoint,
+                             listen=args.listen, can_interface=args.can_interface,
+                             can_channel=args.can_channel)
+    except (ConfigError, ValueError) as exc:
+        print(f"{role}: config error: {exc}", file=sys.stderr)
+        return None
+    out = args.out or Path("runs") / f"{sc.name}-hil"
+    out.mkdir(parents=True, exist_ok=True)
+    return ProcessArgs(sc, tc, args.clock, out, args.ready_timeout, args.chunk_rows)
+
+
+def check_hil_scenario(sc) -> None:
+    """The process stack runs output feedback on thrusters: the autopilot only sees sensors."""
+    if sc.controller is None:
+        raise ConfigError(f"{sc.path.name}: a process run needs a controller (open-loop runs are batch only)")
+    if sc.sensors is None or sc.observer is None:
+        raise ConfigError(f"{sc.path.name}: a process run needs sensors and an observer (the autopilot "
+                          "only sees sensors); add them, or use `auv hil --observer fused`")
+    if sc.actuator != "thrusters":
+        raise ConfigError(f"{sc.path.name}: plant.actuator: a process run needs thrusters "
+                          f"(got {sc.actuator!r})")
+    if sc.observer.string("feedback", default="estimate") != "estimate":
+        raise ConfigError(f"{sc.path.name}: observer.feedback: a process run is output feedback "
+                          "(estimate); truth feedback is a batch study")
+
+
+def log_event(role: str, text: str) -> None:
+    print(f"[{role} {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)

@@ -1,0 +1,239 @@
+"""``python -m plant_sim SCENARIO``: the plant simulator as its own process.
+
+Plant + sensor models; each sensor's samples are published when they are released (own rate,
+latency, dropout); thruster commands are received, the last one is held, and thrust is zeroed
+when none arrived for ``--cmd-timeout`` s (as an ESC does). Truth goes to the chunked log
+``plant`` and, decimated, on the ``truth`` topic (for live views and scoring only).
+
+Clocks (see ../hil/protocol.md for the lockstep contract):
+- realtime: one plant step per ``dt`` of wall time (deadline scheduler, monotonic clock);
+- lockstep: publish the samples of control tick k and Tick(k), wait for command(k), integrate
+  the control period, repeat. Deterministic; as fast as the two processes allow.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from bus.inbox import Inbox
+from bus.transport import open_transport
+from bus.wire import AUTOPILOT, END, PLANT, READY, START, Codec, Control, Tick
+from hil.clock import DeadlineScheduler, Histogram
+from hil.common import ProcessArgs, add_process_args, load_for_process, log_event
+from hil.log import ChunkedLog
+from sensors.config import build_sensors
+from vehicle.messages import ThrusterCommand
+
+from .plant import Plant, PlantDiverged
+from .simulate import SensorSuite, control_steps
+
+
+class PlantProcess:
+    def __init__(self, pa: ProcessArgs) -> None:
+        from batch.run import build_plant           # scenario -> Plant (same as the batch run)
+        self.pa = pa
+        sc = self.sc = pa.scenario
+        self.plant: Plant = build_plant(sc)
+        self.sensors = build_sensors(sc.sensors, sc.seed)
+        self.suite = SensorSuite(self.sensors)
+        self.every = control_steps(1.0 / sc.control_rate, sc.dt)
+        self.n_steps = int(round(sc.duration / sc.dt))
+        self._warm_up()
+        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic)
+        self.tr = open_transport(pa.transport, ["thrusters", "control"], self.inbox)
+        self.log = ChunkedLog(pa.out, "plant", chunk_rows=pa.chunk_rows)
+        self.u = np.zeros(self.plant.n_u)
+        self.published = {k: 0 for k in ("ins", "depth", "beacon")}
+        self.cmd_timeouts = 0
+        self.commands = 0
+        self.stale_commands = 0
+        self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
+        self.latency = Histogram()
+        self._stop = False
+
+    def _warm_up(self) -> None:
+        """Load/compile the numba kernels before the run (not counted as a stall)."""
+        from batch.run import build_plant
+        p = build_plant(self.sc)
+        p.step(np.zeros(p.n_u))
+        _ = p.state
+
+    def _record(self) -> None:
+        p = self.plant
+        self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy())
+
+    def _publish_samples(self, wall: float | None = None) -> None:
+        for smp in self.suite.poll(self.plant):
+            self.tr.publish(smp)
+            self.published[smp.kind] += 1
+            if wall is not None and smp.kind == "ins":
+                self._ins_pub.append((smp.t_meas, time.monotonic()))
+
+    def _take_command(self, msg: ThrusterCommand, wall: float) -> None:
+        self.u = np.array(msg.thrust, dtype=float)
+        self.commands += 1
+        while self._ins_pub and self._ins_pub[0][0] <= msg.t + 1e-9:
+            t_meas, w = self._ins_pub.popleft()
+            if not self._ins_pub or self._ins_pub[0][0] > msg.t + 1e-9:
+                self.latency.add(wall - w)          # newest sample this command could have used
+
+    def handshake(self, timeout: float) -> None:
+        """READY until the autopilot answers READY; then START (its t is the wall time origin)."""
+        deadline = time.monotonic() + timeout
+        next_ready = 0.0
+        while True:
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f"no autopilot READY within {timeout:g} s")
+            if now >= next_ready:
+                self.tr.publish(Control(t=0.0, event=READY, role=PLANT, pid=_pid()))
+                next_ready = now + 0.2
+            for m in self.inbox.drain(timeout=0.05):
+                if m.kind == "control" and m.role == AUTOPILOT and m.event == READY:
+                    return
+
+    def run(self) -> dict:
+        pa = self.pa
+        self.handshake(pa.ready_timeout)
+        t0 = time.monotonic() + 0.2                  # a little time for START to arrive
+        self.tr.publish(Control(t=t0, event=START, role=PLANT, pid=_pid()))
+        log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s")
+        self._record()
+        wall0 = time.perf_counter()
+        diverged = None
+        try:
+            if pa.clock == "lockstep":
+                self._lockstep()
+            else:
+                self._realtime(t0)
+        except PlantDiverged as exc:
+            diverged = str(exc)
+        wall = time.perf_counter() - wall0
+        self.tr.publish(Control(t=self.plant.t, event=END, role=PLANT, pid=_pid()))
+        self.log.close()
+        stats = {
+            "sim_time_s": self.plant.t, "wall_time_s": wall,
+            "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": diverged,
+            "commands": self.commands, "stale_commands": self.stale_commands,
+            "cmd_timeouts": self.cmd_timeouts,
+            "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
+                            "published": self.published[k]} for k, s in self.sensors.items()},
+            "rx": self.inbox.counters(),
+            "sensor_to_command_ms": {"p50": 1e3 * self.latency.percentile(50),
+                                     "p99": 1e3 * self.latency.percentile(99),
+                                     "max": 1e3 * self.latency.max, "n": self.latency.n},
+        }
+        (pa.out / "plant_stats.json").write_text(json.dumps(stats, indent=2))
+        return stats
+
+    # -- lockstep ----------------------------------------------------------------------------
+    def _wait_command(self, k: int) -> ThrusterCommand:
+        deadline = time.monotonic() + self.pa.cmd_timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"lockstep: no command for tick {k} within {self.pa.cmd_timeout:g} s")
+            for m in self.inbox.drain(timeout=min(left, 0.5)):
+                if m.kind == "thrusters":
+                    if m.tick == k:
+                        return m
+                    self.stale_commands += 1
+
+    def _lockstep(self) -> None:
+        k = 0
+        step = 0
+        while step < self.n_steps and not self._stop:
+            self.tr.publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
+                                 n_depth=self.published["depth"], n_beacon=self.published["beacon"]))
+            self._take_command(self._wait_command(k), time.monotonic())
+            for _ in range(min(self.every, self.n_steps - step)):
+                self.plant.step(self.u)
+                step += 1
+                self._record()
+                self._publish_samples()
+                if step % self.pa.truth_every == 0:
+                    self.tr.publish(self.plant.state)
+            k += 1
+        self.tr.publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
+                             n_depth=self.published["depth"], n_beacon=self.published["beacon"],
+                             final=True))
+
+    # -- realtime ----------------------------------------------------------------------------
+    def _realtime(self, t0: float) -> None:
+        sched = DeadlineScheduler(self.plant.dt, t0=t0 + self.plant.dt)
+        last_cmd = t0
+        timed_out = False
+        for step in range(self.n_steps):
+            if self._stop:
+                break
+            sched.wait()
+            now = time.monotonic()
+            for m in self.inbox.drain():
+                if m.kind == "thrusters":
+                    self._take_command(m, now)
+                    last_cmd = now
+                    if timed_out:
+                        log_event("plant", f"t={self.plant.t:.2f}: commands again")
+                        timed_out = False
+            if now - last_cmd > self.pa.cmd_timeout and not timed_out:
+                timed_out = True
+                self.cmd_timeouts += 1
+                log_event("plant", f"t={self.plant.t:.2f}: no command for {self.pa.cmd_timeout:g} s: "
+                          "thrust zeroed")
+            if timed_out:
+                self.u = np.zeros(self.plant.n_u)
+            self.plant.step(self.u)
+            self._record()
+            self._publish_samples(wall=now)
+            if (step + 1) % self.pa.truth_every == 0:
+                self.tr.publish(self.plant.state)
+            sched.done()
+        self.sched_stats = sched.stats.summary()
+
+    def close(self) -> None:
+        self.tr.close()
+
+
+def _pid() -> int:
+    import os
+    return os.getpid()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="plant_sim", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_process_args(ap, listen_default=True)
+    ap.add_argument("--cmd-timeout", type=float, default=0.5,
+                    help="s without a thruster command before thrust is zeroed (realtime) or the "
+                         "lockstep run is abandoned (default 0.5; lockstep uses at least 10)")
+    ap.add_argument("--truth-every", type=int, default=20, help="publish truth every N plant steps")
+    args = ap.parse_args(argv)
+    pa = load_for_process(args, "plant")
+    if pa is None:
+        return 2
+    if pa.clock == "lockstep":
+        pa.cmd_timeout = max(pa.cmd_timeout, 10.0)
+    proc = PlantProcess(pa)
+    signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
+    try:
+        stats = proc.run()
+    except (TimeoutError, KeyboardInterrupt) as exc:
+        log_event("plant", f"stopped: {exc or 'interrupted'}")
+        proc.log.close()
+        return 3
+    finally:
+        proc.close()
+    log_event("plant", f"done: {stats['sim_time_s']:.1f} s simulated in {stats['wall_time_s']:.1f} s "
+              f"({stats['real_time_factor']:.1f}x)")
+    return 0 if stats["diverged"] is None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
