@@ -1,9 +1,34 @@
-"""What the observers share: the estimate they return and the sample bookkeeping."""
+"""What the observers share: the estimate they return, the interface, and the bookkeeping of
+inputs that come from a bus (late, duplicated, out of order, malformed).
+
+Every observer x_hat(t) = update(t, samples, tau) follows the same rules for its inputs:
+- a sample with a non-finite t_meas is rejected (``rejected_samples``, or ``rejected_fixes``
+  for a beacon fix); its other fields are checked by the observer itself;
+- within one ``samples`` list, each channel (INS, depth, beacon) is taken in t_meas order; the
+  list positions of the channels are kept, so in-order input is processed exactly as it came;
+- on the INS and depth channels only the newest sample counts: a sample older than the newest
+  one already taken on its channel is ignored (``out_of_order``), one with the same t_meas is a
+  repeat and is ignored (``duplicates``);
+- ``update(t)`` with t earlier than the observer's time (``time_backwards``) returns the current
+  estimate unchanged; its samples are kept and taken at the next call whose t is not earlier
+  (at most ``MAX_DEFERRED``; beyond that the oldest are dropped, ``deferred_dropped``);
+- a non-finite tau is replaced by the last finite one, zeros at the start (``bad_tau``).
+"""
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
+from typing import Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
+
+from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
+
+T_TOL = 1e-9                 # s, an update at t >= observer.t - T_TOL is not "time going back"
+MAX_DEFERRED = 1000          # samples kept from calls with time going back
+COUNTERS = ("rejected_samples", "rejected_fixes", "out_of_order", "duplicates",
+            "time_backwards", "bad_tau", "deferred_dropped")
 
 
 @dataclass(frozen=True)
@@ -11,6 +36,111 @@ class Estimate:
     t: float
     eta: np.ndarray          # (6,) NED position and Euler angles
     nu: np.ndarray           # (6,) body velocities
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """What the autopilot (and later the bus adapter) needs from any observer."""
+
+    t: float
+
+    def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
+        """Take the samples, run to time t with the applied tau held, return x_hat(t)."""
+        ...
+
+    def counters(self) -> dict[str, int]:
+        """Input bookkeeping counts: at least the keys of ``COUNTERS``."""
+        ...
+
+
+def channel(s: SensorSample) -> str:
+    """'ins', 'depth' or 'beacon' (the channel whose samples are ordered together)."""
+    if isinstance(s, InsSample):
+        return "ins"
+    if isinstance(s, DepthSample):
+        return "depth"
+    if isinstance(s, BeaconFix):
+        return "beacon"
+    return type(s).__name__
+
+
+def time_ordered(samples: Iterable[SensorSample]) -> list[SensorSample]:
+    """Each channel's samples sorted by t_meas (stable), put back in the list positions that
+    channel held: the order between channels is the arrival order; in-order input is unchanged."""
+    out = list(samples)
+    slots: dict[str, list[int]] = {}
+    for i, s in enumerate(out):
+        slots.setdefault(channel(s), []).append(i)
+    for idx in slots.values():
+        for i, s in zip(idx, sorted((out[i] for i in idx), key=lambda s: s.t_meas)):
+            out[i] = s
+    return out
+
+
+class Ledger:
+    """One observer's input bookkeeping (see the module doc): counters, the newest t_meas taken
+    per channel, the last finite tau and the samples deferred from calls with time going back."""
+
+    def __init__(self, extra: Sequence[str] = ()) -> None:
+        self.n: dict[str, int] = dict.fromkeys((*COUNTERS, *extra), 0)
+        self._newest: dict[str, float] = {}
+        self._tau = np.zeros(6)
+        self._deferred: deque = deque()
+
+    def counters(self) -> dict[str, int]:
+        return dict(self.n)
+
+    def finite_tau(self, tau: np.ndarray) -> np.ndarray:
+        """tau if every entry is finite (and remembered), else the last finite tau."""
+        tau = np.asarray(tau, dtype=float)
+        if np.all(np.isfinite(tau)):
+            self._tau = tau.copy()
+            return tau
+        self.n["bad_tau"] += 1
+        return self._tau.copy()
+
+    def going_back(self, t: float, t_obs: float, samples: Sequence[SensorSample]) -> bool:
+        """True (counted, samples deferred) if t is earlier than the observer's time t_obs."""
+        if not t < t_obs - T_TOL:
+            return False
+        self.n["time_backwards"] += 1
+        for s in samples:
+            if len(self._deferred) >= MAX_DEFERRED:
+                self._deferred.popleft()
+                self.n["deferred_dropped"] += 1
+            self._deferred.append(s)
+        return True
+
+    def release(self, samples: Sequence[SensorSample]) -> list[SensorSample]:
+        """The deferred samples (oldest call first), then the new ones."""
+        if not self._deferred:
+            return list(samples)
+        out = [*self._deferred, *samples]
+        self._deferred.clear()
+        return out
+
+    def admit(self, samples: Iterable[SensorSample]) -> list[SensorSample]:
+        """The samples with a finite t_meas, time-ordered per channel; the others counted."""
+        ok = []
+        for s in samples:
+            if math.isfinite(s.t_meas):
+                ok.append(s)
+            else:
+                self.n["rejected_fixes" if isinstance(s, BeaconFix) else "rejected_samples"] += 1
+        return time_ordered(ok)
+
+    def is_new(self, s: SensorSample) -> bool:
+        """False (counted) if s is older than, or a repeat of, the newest taken on its channel."""
+        newest = self._newest.get(channel(s))
+        if newest is None or s.t_meas > newest:
+            return True
+        self.n["out_of_order" if s.t_meas < newest else "duplicates"] += 1
+        return False
+
+    def taken(self, s: SensorSample) -> None:
+        """Record s as used by the observer (its channel's newest t_meas)."""
+        c = channel(s)
+        self._newest[c] = max(s.t_meas, self._newest.get(c, -math.inf))
 
 
 class History:

@@ -5,10 +5,22 @@ covariance with the numerical Jacobian of that vector field. Updates: INS (attit
 body velocity), depth, beacon fixes (horizontal position). Beacon latency is handled the same
 way as in the fused observer (innovation against the estimate buffered at t_meas), and fixes
 go through a chi-square gate, so the comparison is about the estimator, not the bookkeeping.
+
+Time of the INS and depth updates: each is applied at its own measurement time. The samples
+are taken in t_meas order; before each one the filter predicts from its time t_f to t_meas
+(when t_meas > t_f; a t_meas later than the call's t counts as t), then updates, and at the end
+predicts to t. A late sample (t_meas < t_f, e.g. after a sample of another channel moved the
+filter on, or after the previous call) is applied at t_f if t_f - t_meas <= ``max_age``, else
+dropped (``late_dropped``). Beacon fixes are applied at the call's t, in arrival order, against
+the estimate buffered at their t_meas. The other input rules (``counters()``) are those of
+``base``: per channel a sample older than, or repeating, the newest taken is ignored; non-finite
+t_meas or values are rejected; a call with time going back returns x_hat unchanged and keeps
+its samples for the next call; a non-finite tau is replaced by the last finite one.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import math
 
@@ -17,10 +29,10 @@ from numba import njit
 
 from vehicle.dynamics import body_accel, matvec
 from vehicle.kinematics import J, wrap_angle
-from vehicle.messages import BeaconFix, DepthSample, InsSample
+from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, History
+from .base import Estimate, History, Ledger
 
 
 @njit(cache=True)
@@ -58,6 +70,7 @@ class EKFGains:
     gate_chi2: float = 13.8
     p0: tuple = (25.0, 25.0, 1.0, 0.01, 0.01, 0.05, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01)
     history_s: float = 20.0
+    max_age: float = 0.5                                   # s, older late INS/depth samples are dropped
 
 
 class EKF:
@@ -70,8 +83,20 @@ class EKF:
         self.Qc = np.diag([*gains.q_eta, *gains.q_nu])
         self.t = float(t0)
         self._hist = History(self.t, self.x[:2], gains.history_s)
-        self.rejected_fixes = 0
-        self.n_rejected = 0
+        self.accepted_fixes = 0
+        self._book = Ledger(extra=("late_dropped",))
+
+    @property
+    def rejected_fixes(self) -> int:
+        return self._book.n["rejected_fixes"]
+
+    @property
+    def n_rejected(self) -> int:
+        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
+        return self._book.n["rejected_samples"]
+
+    def counters(self) -> dict[str, int]:
+        return {**self._book.counters(), "accepted_fixes": self.accepted_fixes}
 
     def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.model
@@ -90,7 +115,8 @@ class EKF:
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T          # Joseph form
         return True
 
-    def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
+    def _predict_to(self, t: float, tau: np.ndarray) -> None:
+        """x' = f(x, tau) and P' = F P F^T + Qc dt over dt = t - self.t (one Euler step)."""
         dt = t - self.t
         if dt > 0:
             f0, A = self._f_and_jacobian(self.x, tau)
@@ -99,37 +125,75 @@ class EKF:
             self.x[3:6] = wrap_angle(self.x[3:6])
             self.P = F @ self.P @ F.T + self.Qc * dt
             self.t = t
+
+    @staticmethod
+    def _values(s: InsSample | DepthSample) -> np.ndarray:
+        """The measured vector z: INS [euler, omega, velocity] or depth [z]."""
+        if isinstance(s, InsSample):
+            return np.concatenate([s.euler, s.omega, s.velocity])
+        return np.array([s.depth])
+
+    def _measurement(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(innovation, H, R) of an INS (9,) or depth (1,) measurement z at the current x."""
         k = self.k
-        for s in samples:
-            if isinstance(s, InsSample):
-                z = np.concatenate([s.euler, s.omega, s.velocity])
-                if not np.all(np.isfinite(z)):
-                    self.n_rejected += 1
-                    continue
-                H = np.zeros((9, 12))
-                H[0:3, 3:6] = np.eye(3)
-                H[3:6, 9:12] = np.eye(3)
-                H[6:9, 6:9] = np.eye(3)
-                innov = z - H @ self.x
-                innov[:3] = wrap_angle(innov[:3])
-                R = np.diag([k.r_att] * 3 + [k.r_rate] * 3 + [k.r_vel] * 3)
-                self._update(z, H, R, innov)
-            elif isinstance(s, DepthSample):
-                if not np.isfinite(s.depth):
-                    self.n_rejected += 1
-                    continue
-                H = np.zeros((1, 12))
-                H[0, 2] = 1.0
-                self._update(np.array([s.depth]), H, np.array([[k.r_depth]]),
-                             np.array([s.depth - self.x[2]]))
-            elif isinstance(s, BeaconFix):
-                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
-                    self.rejected_fixes += 1
-                    continue
-                H = np.zeros((2, 12))
-                H[0, 0] = H[1, 1] = 1.0
-                innov = s.position[:2] - self._hist.at(s.t_meas)
-                if not self._update(s.position[:2], H, np.eye(2) * max(s.sigma, 1e-3) ** 2, innov, gate=True):
-                    self.rejected_fixes += 1
+        if z.size == 1:
+            H = np.zeros((1, 12))
+            H[0, 2] = 1.0
+            return np.array([z[0] - self.x[2]]), H, np.array([[k.r_depth]])
+        H = np.zeros((9, 12))
+        H[0:3, 3:6] = np.eye(3)
+        H[3:6, 9:12] = np.eye(3)
+        H[6:9, 6:9] = np.eye(3)
+        innov = z - H @ self.x
+        innov[:3] = wrap_angle(innov[:3])
+        return innov, H, np.diag([k.r_att] * 3 + [k.r_rate] * 3 + [k.r_vel] * 3)
+
+    def _sample(self, s: InsSample | DepthSample, t: float, tau: np.ndarray) -> None:
+        """Predict to s.t_meas (at most t) and apply s there, or at the filter time if late."""
+        book = self._book
+        z = self._values(s)
+        if not np.all(np.isfinite(z)):
+            book.n["rejected_samples"] += 1
+            return
+        if not book.is_new(s):
+            return
+        if s.t_meas > self.t:
+            self._predict_to(min(s.t_meas, t), tau)
+        elif self.t - s.t_meas > self.k.max_age:
+            book.n["late_dropped"] += 1
+            return
+        innov, H, R = self._measurement(z)
+        self._update(z, H, R, innov)
+        book.taken(s)
+
+    def _fix(self, s: BeaconFix) -> None:
+        if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
+            self._book.n["rejected_fixes"] += 1
+            return
+        H = np.zeros((2, 12))
+        H[0, 0] = H[1, 1] = 1.0
+        innov = s.position[:2] - self._hist.at(s.t_meas)
+        if self._update(s.position[:2], H, np.eye(2) * max(s.sigma, 1e-3) ** 2, innov, gate=True):
+            self.accepted_fixes += 1
+        else:
+            self._book.n["rejected_fixes"] += 1
+
+    def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
+        """Apply each INS / depth sample at its t_meas and each fix at t (module doc), predict
+        to t, return x_hat. With t earlier than self.t: x_hat unchanged, the samples are kept
+        for the next call."""
+        if self._book.going_back(t, self.t, samples):
+            return Estimate(self.t, self.x[:6].copy(), self.x[6:].copy())
+        tau = self._book.finite_tau(tau)
+        todo = self._book.admit(self._book.release(samples))
+        # application time: t_meas for INS / depth (capped at t), t for fixes; stable, so equal
+        # times keep the arrival order
+        for s in sorted(todo, key=lambda s: t if isinstance(s, BeaconFix) else min(s.t_meas, t)):
+            if isinstance(s, BeaconFix):
+                self._predict_to(t, tau)
+                self._fix(s)
+            elif isinstance(s, (InsSample, DepthSample)):
+                self._sample(s, t, tau)
+        self._predict_to(t, tau)
         self._hist.append(self.t, self.x[:2])
         return Estimate(self.t, self.x[:6].copy(), self.x[6:].copy())

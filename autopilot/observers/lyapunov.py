@@ -28,20 +28,27 @@ nominal period Ts of that measurement, and K places the discrete error poles at
 exp(-lambda_i Ts) (scipy.signal.place_poles on the dual system). The observer is then
 exponentially stable for the linear chain with rate min(lambda); ``decay_rates`` reports it,
 and the tests fit the decay of a noise-free run against it.
+
+Inputs from a bus follow the rules of ``base`` (``counters()``): the INS channel holds its newest
+sample by t_meas, a depth sample older than (or repeating) the newest depth taken is ignored
+rather than applied, samples with a non-finite t_meas or value are rejected, a call with time
+going back returns x_hat unchanged and keeps its samples (fixes included) for the next call, a
+non-finite tau is replaced by the last finite one. Late fixes keep the latency handling above.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 from scipy.signal import place_poles
 
 from vehicle.kinematics import J, wrap_angle
-from vehicle.messages import BeaconFix, DepthSample, InsSample
+from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, History
+from .base import Estimate, History, Ledger
 
 
 def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,10 +101,22 @@ class LyapunovObserver:
         self.K_fix = chain_gain(m_h, gains.bias_T, 1.0 / gains.fix_rate_hz, gains.fix_rates)
         self.K_depth = chain_gain(M[2, 2], gains.bias_T, 0.1, gains.depth_rates)
         self._hist = History(self.t, self.eta[:3], gains.history_s)
-        self.rejected_fixes = 0
-        self.n_rejected = 0
+        self.accepted_fixes = 0
         self._ins: InsSample | None = None
         self._n_gated = 0
+        self._book = Ledger()
+
+    @property
+    def rejected_fixes(self) -> int:
+        return self._book.n["rejected_fixes"]
+
+    @property
+    def n_rejected(self) -> int:
+        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
+        return self._book.n["rejected_samples"]
+
+    def counters(self) -> dict[str, int]:
+        return {**self._book.counters(), "accepted_fixes": self.accepted_fixes}
 
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
@@ -118,34 +137,43 @@ class LyapunovObserver:
         self.nu[:3] = Jm[:3, :3].T @ v_e
 
     def _feed(self, samples) -> None:
-        for s in samples:
+        n = self._book.n
+        for s in self._book.admit(samples):
             if isinstance(s, BeaconFix):
                 if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
-                    self.rejected_fixes += 1
+                    n["rejected_fixes"] += 1
                     continue
                 innov = s.position[:2] - self._hist.at(s.t_meas)[:2]
                 # outlier gate; after 3 rejections in a row the estimate, not the fixes, is
                 # presumed wrong and the next fix is taken (re-acquisition)
                 if np.linalg.norm(innov) > 5.0 * s.sigma + 3.0 and self._n_gated < 3:
-                    self.rejected_fixes += 1
+                    n["rejected_fixes"] += 1
                     self._n_gated += 1
                     continue
                 self._n_gated = 0
                 self._correct_axes([0, 1], innov, self.K_fix, latency=max(self.t - s.t_meas, 0.0))
+                self.accepted_fixes += 1
             elif isinstance(s, DepthSample):
-                p_then = self._hist.at(s.t_meas)
-                if np.isfinite(s.depth) and p_then is not None:
+                p_then = self._hist.at(s.t_meas) if np.isfinite(s.depth) else None
+                if p_then is None:
+                    n["rejected_samples"] += 1              # malformed, or older than the history
+                elif self._book.is_new(s):
+                    self._book.taken(s)
                     self._correct_axes([2], np.array([s.depth - p_then[2]]), self.K_depth)
-                else:
-                    self.n_rejected += 1
             elif isinstance(s, InsSample):
-                if np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.omega)):
+                if not (np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.omega))):
+                    n["rejected_samples"] += 1
+                elif self._book.is_new(s):
+                    self._book.taken(s)
                     self._ins = s
-                else:
-                    self.n_rejected += 1
 
-    def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
-        self._feed(samples)
+    def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
+        """Apply the new samples, predict to time t with the applied tau held, return x_hat.
+        With t earlier than self.t: x_hat unchanged, the samples are applied at the next call."""
+        if self._book.going_back(t, self.t, samples):
+            return Estimate(self.t, self.eta.copy(), self.nu.copy())
+        tau = self._book.finite_tau(tau)
+        self._feed(self._book.release(samples))
         m = self.model
         while self.t < t - 1e-12:
             h = min(self.k.h_max, t - self.t)

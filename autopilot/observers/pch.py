@@ -18,18 +18,25 @@ innovation is formed when its sample arrives and held until the next one (or dro
 the sample is older than ``max_age``). Between calls the observer integrates with forward
 Euler sub-steps of at most ``h_max``. Horizontal position is the integral of J1 nu1_hat:
 without position fixes it drifts (the thesis says so too).
+
+Inputs from a bus follow the rules of ``base`` (``counters()``): each channel holds its newest
+sample by t_meas (an older one arriving later is ignored), a sample with a non-finite t_meas or
+value is rejected, a call with time going back returns x_hat unchanged and keeps its samples for
+the next call, a non-finite tau is replaced by the last finite one. Beacon fixes are not an
+input of this observer: they are ignored and not counted.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from vehicle.kinematics import J1, J2, wrap_angle
-from vehicle.messages import DepthSample, InsSample
+from vehicle.messages import DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate
+from .base import Estimate, Ledger
 
 
 @dataclass(frozen=True)
@@ -63,20 +70,34 @@ class PCHObserver:
         self.Lambda2 = np.array(gains.Lambda2)
         self.D_o2 = np.array(gains.D_o2)
         self.D_o3 = np.diag(gains.D_o3)
-        self.n_rejected = 0
+        self._book = Ledger()
+
+    @property
+    def n_rejected(self) -> int:
+        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
+        return self._book.n["rejected_samples"]
+
+    def counters(self) -> dict[str, int]:
+        return self._book.counters()
 
     def feed(self, samples) -> None:
-        for s in samples:
+        """Hold the newest well-formed INS and depth samples (by t_meas)."""
+        book = self._book
+        for s in book.admit(samples):
             if isinstance(s, InsSample):
-                if np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.velocity)) and np.all(np.isfinite(s.omega)):
+                ok = all(np.all(np.isfinite(v)) for v in (s.euler, s.velocity, s.omega))
+            elif isinstance(s, DepthSample):
+                ok = np.isfinite(s.depth)
+            else:
+                continue
+            if not ok:
+                book.n["rejected_samples"] += 1
+            elif book.is_new(s):
+                book.taken(s)
+                if isinstance(s, InsSample):
                     self._ins = s
                 else:
-                    self.n_rejected += 1
-            elif isinstance(s, DepthSample):
-                if np.isfinite(s.depth):
                     self._depth = s
-                else:
-                    self.n_rejected += 1
 
     def _rhs(self, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         m, k = self.model, self.k
@@ -102,9 +123,13 @@ class PCHObserver:
             force = base_force + k.injection_sign * (force - base_force)
         return eta_dot, m.M_inv @ force
 
-    def update(self, t: float, samples, tau: np.ndarray) -> Estimate:
-        """Take the new samples, integrate to time t with the applied tau held, return x_hat."""
-        self.feed(samples)
+    def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
+        """Take the new samples, integrate to time t with the applied tau held, return x_hat.
+        With t earlier than self.t: x_hat unchanged, the samples are taken at the next call."""
+        if self._book.going_back(t, self.t, samples):
+            return Estimate(self.t, self.eta.copy(), self.nu.copy())
+        tau = self._book.finite_tau(tau)
+        self.feed(self._book.release(samples))
         while self.t < t - 1e-12:
             h = min(self.k.h_max, t - self.t)
             eta_dot, nu_dot = self._rhs(self.eta, self.nu, tau, self.t)
