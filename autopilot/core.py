@@ -23,7 +23,7 @@ import numpy as np
 
 from autopilot.control.base import SafeController
 from autopilot.guidance.guidance import Guidance
-from autopilot.observers.base import Estimate
+from autopilot.observers.base import Estimate, Observer
 from vehicle.messages import SensorSample
 from vehicle.thrusters import ThrusterGeometry
 
@@ -39,10 +39,6 @@ class LogSink(Protocol):
     def append(self, **row: Any) -> None: ...
 
 
-class Observer(Protocol):
-    def update(self, t: float, samples: list[SensorSample], tau: np.ndarray) -> Estimate: ...
-
-    def counters(self) -> dict[str, int]: ...
 
 
 @dataclass(frozen=True)
@@ -137,8 +133,7 @@ class Autopilot:
                "bad_commands": self.n_bad_command}
         obs = self.observer
         if obs is not None:
-            out.update(obs.counters() if hasattr(obs, "counters") else {   # TODO: until merge
-                "rejected_fixes": getattr(obs, "rejected_fixes", 0), "rejected_samples": obs.n_rejected})
+            out.update(obs.counters())
         return out
 
 

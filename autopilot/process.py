@@ -58,6 +58,7 @@ class AutopilotProcess:
         self.t0: float | None = None
         self.stats = LoopStats(self.period)
         self.lockstep_waits = 0
+        self._early: list = []
 
     def _warm_up(self) -> None:
         """One throwaway tick on a copy: loads/compiles the numba kernels before READY."""
@@ -95,12 +96,14 @@ class AutopilotProcess:
             if ready_seen and now >= next_ready:
                 self.tr.publish(Control(t=0.0, event=READY, role=AUTOPILOT, pid=_pid()))
                 next_ready = now + 0.2
-            for m in self.inbox.drain(timeout=0.05):
+            msgs = self.inbox.drain(timeout=0.05)
+            for i, m in enumerate(msgs):
                 if m.kind == "control" and m.role == PLANT:
                     if m.event == READY:
                         ready_seen = True
                     elif m.event == START:
                         self.t0 = m.t
+                        self._early = msgs[i + 1:]      # what came right after START
                         return
 
     def _check_sensors(self, now: float, t: float) -> bool:
@@ -128,9 +131,12 @@ class AutopilotProcess:
 
     def _lockstep(self) -> None:
         pending = []                                   # ticks received, not yet answered
+        early, self._early = self._early, []
         while not self._stop and not self.ended:
             now = time.monotonic()
-            pending += [m for m in self._take(self.inbox.drain(timeout=0.2)) if m.kind == "tick"]
+            msgs = early + self.inbox.drain(timeout=0.0 if early else 0.2)
+            early = []
+            pending += [m for m in self._take(msgs) if m.kind == "tick"]
             if not pending:
                 self._check_sensors(now, float("nan"))
                 continue
@@ -157,7 +163,8 @@ class AutopilotProcess:
             sched.wait()
             now = time.monotonic()
             t = now - self.t0
-            self._take(self.inbox.drain())
+            self._take(self._early + self.inbox.drain())
+            self._early = []
             self._check_sensors(now, t)
             self._command(t, sched.k)
             sched.done()

@@ -1,0 +1,228 @@
+"""``auv hil SCENARIO``: plant and autopilot as separate OS processes over zenoh or CAN frames.
+
+Starts the CAN server when the transport is CAN (python-can-remote on 127.0.0.1), then the
+plant (it listens) and the autopilot (it connects), waits for both, and writes the same
+``metrics.json``, histories and plots as ``auv sim`` from their logs, plus both processes'
+statistics. Every child is stopped by PID on success, error, timeout and Ctrl-C; a child
+that fails makes the launch fail (non-zero exit).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vehicle.config import ConfigError
+
+from .common import CLOCKS, check_hil_scenario
+
+DEFAULT_OBSERVER = {"sensors": "../sensors/default.yaml",
+                    "observer": {"type": "fused", "feedback": "estimate"}}
+
+
+def free_port() -> int:
+    """A free TCP port on loopback (bound and released; the child binds it right after)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Children:
+    """Owns the child processes: each is stopped by PID, whatever happens."""
+
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def start(self, name: str, cmd: list[str], log: Path) -> subprocess.Popen:
+        f = open(log, "w")
+        p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                             start_new_session=True)      # Ctrl-C reaches us, we stop them
+        f.close()
+        self.procs[name] = p
+        return p
+
+    def stop_all(self, grace: float = 5.0) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def wait_port(port: int, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout:g} s")
+
+
+def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lockstep",
+           overrides: dict | None = None, timeout: float = 600.0, rate: float | None = None,
+           extra_plant: list[str] | None = None, extra_autopilot: list[str] | None = None,
+           echo=print) -> dict:
+    """Run the process stack; returns {"plant": rc, "autopilot": rc, "can_server": rc|None}."""
+    out.mkdir(parents=True, exist_ok=True)
+    ov = json.dumps(overrides or {})
+    common = [str(scenario), "--transport", transport, "--clock", clock, "--out", str(out),
+              "--overrides", ov]
+    if transport == "zenoh":
+        common += ["--endpoint", f"tcp/127.0.0.1:{free_port()}"]
+    kids = Children()
+    rcs: dict[str, int | None] = {}
+    try:
+        if transport == "can":
+            port = free_port()
+            kids.start("can_server", [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "auv0",
+                                      "-H", "127.0.0.1", "-p", str(port)], out / "can_server.log")
+            wait_port(port, 15.0)
+            common += ["--can-interface", "remote", "--can-channel", f"ws://127.0.0.1:{port}/"]
+        py = [sys.executable, "-m"]
+        kids.start("plant", py + ["plant_sim", *common, *(extra_plant or [])], out / "plant.log")
+        kids.start("autopilot", py + ["autopilot", *common, *(["--rate", str(rate)] if rate else []),
+                                      *(extra_autopilot or [])], out / "autopilot.log")
+        echo(f"started plant (pid {kids.procs['plant'].pid}) and autopilot "
+             f"(pid {kids.procs['autopilot'].pid}) over {transport}, {clock} clock")
+        deadline = time.monotonic() + timeout
+        while True:
+            states = {n: kids.procs[n].poll() for n in ("plant", "autopilot")}
+            if all(rc is not None for rc in states.values()):
+                break
+            failed = [n for n, rc in states.items() if rc not in (None, 0)]
+            if failed:
+                echo(f"{', '.join(failed)} failed (exit {states[failed[0]]}); stopping the others")
+                break
+            if states["plant"] == 0:                 # run over: the autopilot has a few s to finish
+                deadline = min(deadline, time.monotonic() + 10.0)
+            if time.monotonic() > deadline:
+                echo(f"timeout after {timeout:g} s; stopping the processes")
+                break
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        echo("interrupted; stopping the processes")
+        rcs["interrupted"] = 1
+    finally:
+        kids.stop_all()
+        for n, p in kids.procs.items():
+            rcs[n] = p.returncode
+    return rcs
+
+
+def collect(sc, out: Path) -> dict:
+    """metrics.json, histories and plots from the processes' logs (as ``auv sim`` writes)."""
+    from autopilot.core import MemoryLog  # noqa: F401  (same log columns as the batch run)
+    from batch.closed_loop import ClosedLoopResult
+    from batch.metrics import closed_loop_metrics
+    from batch.run import build_plant
+    from plant_sim.simulate import result_from_history
+
+    from .log import read_log
+
+    pl = read_log(out, "plant")
+    sim = result_from_history(build_plant(sc), pl["t"], pl["x"], pl["u"], pl["b"])
+    log = read_log(out, "autopilot")
+    ps = json.loads((out / "plant_stats.json").read_text())
+    ast = json.loads((out / "autopilot_stats.json").read_text())
+    sim.wall_time_s = ps["wall_time_s"]
+    c = ast["counters"]
+    res = ClosedLoopResult(sim=sim, log=log, faults=ast["faults"], last_fault=ast["last_fault"],
+                           rejected_fixes=c.get("rejected_fixes", 0),
+                           rejected_samples=c.get("rejected_samples", 0), counters=c)
+    m = closed_loop_metrics(sc, res)
+    m["hil"] = {"plant": ps, "autopilot": ast}
+    (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
+    np.savez_compressed(out / "history.npz", t=sim.t, position=sim.position, euler=sim.euler,
+                        quaternion=sim.quaternion, nu=sim.nu, thrust=sim.thrust, tau=sim.tau,
+                        u=sim.u, b=sim.b)
+    np.savez_compressed(out / "control_log.npz", **log)
+    return {"metrics": m, "result": res}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="auv hil", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario", type=Path)
+    ap.add_argument("--transport", choices=("zenoh", "can"), default="zenoh")
+    ap.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    ap.add_argument("--out", type=Path, default=None, help="output folder (default runs/<name>-hil)")
+    ap.add_argument("--duration", type=float, default=None, help="override the duration (s)")
+    ap.add_argument("--rate", type=float, default=None, help="autopilot rate, Hz (realtime)")
+    ap.add_argument("--observer", choices=("fused", "pch", "lyapunov", "ekf"), default=None,
+                    help="for a scenario without sensors/observer: add the default sensors and "
+                         "this observer (the processes only run output feedback)")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="s of wall time before everything is stopped (default: duration x 3 + 120 "
+                         "in realtime, duration + 300 in lockstep)")
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args(argv)
+    from rich.console import Console
+    from rich.table import Table
+
+    from batch.scenario import load_scenario
+    con = Console(stderr=False)
+    over: dict = {}
+    if args.observer:
+        over = {**DEFAULT_OBSERVER, "observer": {**DEFAULT_OBSERVER["observer"], "type": args.observer}}
+    if args.duration is not None:
+        over["duration"] = args.duration
+    try:
+        sc = load_scenario(args.scenario, over)
+        if args.observer and sc.observer is not None and sc.observer.string("feedback", default="estimate") != "estimate":
+            over["observer"]["feedback"] = "estimate"
+            sc = load_scenario(args.scenario, over)
+        check_hil_scenario(sc)
+    except ConfigError as exc:
+        con.print(f"[red]config error:[/red] {exc}")
+        return 2
+    out = args.out or Path("runs") / f"{sc.name}-hil"
+    timeout = args.timeout or (sc.duration * 3 + 120 if args.clock == "realtime" else sc.duration + 300)
+    con.print(f"[bold]{sc.name}[/bold] as processes: {args.transport}, {args.clock} clock, "
+              f"{sc.duration:g} s -> {out}/")
+    t0 = time.perf_counter()
+    rcs = launch(args.scenario, out, args.transport, args.clock, over, timeout, args.rate,
+                 echo=con.print)
+    wall = time.perf_counter() - t0
+    if rcs.get("interrupted") or rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
+        con.print(f"[red]process run failed[/red]: {rcs}; see {out}/plant.log and autopilot.log")
+        return 1
+    got = collect(sc, out)
+    m = got["metrics"]
+    t = Table(title=f"{sc.name} over {args.transport} ({args.clock})")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    lp = m["hil"]["autopilot"]["loop"]
+    rows = [("RMS position error [m]", m["rms_pos_error_m"]), ("max position error [m]", m["max_pos_error_m"]),
+            ("est. horizontal RMS [m]", m.get("est_rms_horiz_error_m", float("nan"))),
+            ("max roll after settle [rad]", m["max_abs_roll_rad_after_settle"]),
+            ("real-time factor", m["sim_time_s"] / wall), ("autopilot rate [Hz]", lp["rate_hz"]),
+            ("lateness p99 [ms]", lp["lateness_p99_ms"]), ("overruns", lp["overruns"]),
+            ("dropped messages", sum(sum(v for k, v in c.items() if k != "ok")
+                                     for c in m["hil"]["autopilot"]["rx"].values()))]
+    for k, v in rows:
+        t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    con.print(t)
+    if not args.no_plots:
+        from batch.plots import plot_closed_loop
+        plot_closed_loop(got["result"], out, sc.name)
+    con.print(f"wrote {out}/ ({', '.join(sorted(p.name for p in out.iterdir() if not p.name.endswith('.npz') or p.name in ('history.npz', 'control_log.npz')))})")
+    return 0 if m["finite"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
