@@ -36,7 +36,7 @@ from .factory import build_autopilot, launch_pose
 
 class AutopilotProcess:
     def __init__(self, pa: ProcessArgs, sensor_timeout: float, rate: float | None,
-                 phase: float) -> None:
+                 phase: float, lockstep_wait: float = 0.5) -> None:
         self.pa = pa
         sc = pa.scenario
         self._warm_up()
@@ -45,7 +45,11 @@ class AutopilotProcess:
         if rate is not None:
             self.ap.period = 1.0 / rate
         self.period = self.ap.period
+        self.thrusters = self.ap.actuation.thrusters
+        self.tx_errors = 0
         self.sensor_timeout = sensor_timeout
+        self.lockstep_wait = lockstep_wait
+        self.lockstep_missing = 0
         self.phase = phase
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic)
         self.tr = open_transport(pa.transport, [*SAMPLE_KINDS, "tick", "control"], self.inbox)
@@ -116,8 +120,15 @@ class AutopilotProcess:
         return self.safe
 
     def _command(self, t: float, tick: int) -> None:
+        """One tick; the command sent is what the thrusters can do (saturated; the plant
+        saturates before its lag, so this changes nothing physical, and it fits the frames)."""
         u = self.ap.safe_command() if self.safe else self.ap.step(t)
-        self.tr.publish(ThrusterCommand(t=t, tick=tick, thrust=u))
+        try:
+            self.tr.publish(ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u)))
+        except ValueError as exc:                     # never let a send error stop the loop
+            self.tx_errors += 1
+            if self.tx_errors == 1:
+                log_event("autopilot", f"send error (counted, dropped): {exc}")
 
     def run(self) -> None:
         self.handshake(self.pa.ready_timeout)
@@ -144,10 +155,12 @@ class AutopilotProcess:
             need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon}
             if any(self.seen[k] < n for k, n in need.items()):
                 self.lockstep_waits += 1               # its samples are still on the way
-                if now - self.last_sensor_wall < self.sensor_timeout:
+                if now - self.last_sensor_wall < self.lockstep_wait:
                     continue
-                log_event("autopilot", f"tick {tick.tick}: samples missing after "
-                          f"{self.sensor_timeout:g} s; stepping without them")
+                self.lockstep_missing += 1             # lost (e.g. a corrupted CAN message)
+                if self.lockstep_missing <= 5:
+                    log_event("autopilot", f"tick {tick.tick}: samples missing after "
+                              f"{self.lockstep_wait:g} s; stepping without them")
             pending.pop(0)
             self.last_sensor_wall = now
             if tick.final:
@@ -173,7 +186,8 @@ class AutopilotProcess:
         self.log.close()
         out = {"loop": self.stats.summary(), "clock": self.pa.clock,
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
-               "lockstep_waits": self.lockstep_waits, "counters": self.ap.counters(),
+               "lockstep_waits": self.lockstep_waits,
+               "lockstep_missing": self.lockstep_missing, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))
@@ -195,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=None, help="control rate, Hz (default: the scenario's)")
     ap.add_argument("--sensor-timeout", type=float, default=1.0,
                     help="s without sensor data before the safe state (default 1)")
+    ap.add_argument("--lockstep-wait", type=float, default=0.5,
+                    help="lockstep: s to wait for the samples a tick counts before stepping "
+                         "without them (they were lost; default 0.5)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
                     help="realtime: tick this long after the sensor instants (default 1 ms)")
     args = ap.parse_args(argv)
@@ -204,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     pa = load_for_process(args, "autopilot")
     if pa is None:
         return 2
-    proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3)
+    proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3,
+                            args.lockstep_wait)
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     code = 0
     try:

@@ -74,8 +74,8 @@ class CanTransport:
         if self._closed:
             raise RuntimeError("CanTransport is closed")
         with self._send_lock:
+            self._seq[kind] += 1                    # the n-th message of a kind has seq n
             frames = self.codec.encode(msg, self._seq[kind])
-            self._seq[kind] += 1
             for fid, data in frames:
                 self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
 

@@ -34,7 +34,8 @@ class Transport(Protocol):
     inbox: Inbox
 
     def publish(self, msg: Any) -> None:
-        """Send ``msg``; the transport numbers it (seq per kind)."""
+        """Send ``msg``; the transport numbers it: the n-th message of a kind has seq n (the
+        lockstep tick's sample counts rely on it)."""
 
     def close(self) -> None: ...
 

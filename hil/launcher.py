@@ -86,6 +86,7 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
         common += ["--endpoint", f"tcp/127.0.0.1:{free_port()}"]
     kids = Children()
     rcs: dict[str, int | None] = {}
+    prev = signal.signal(signal.SIGTERM, _raise_interrupt)    # SIGTERM also stops the children
     try:
         if transport == "can":
             port = free_port()
@@ -119,9 +120,14 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
         rcs["interrupted"] = 1
     finally:
         kids.stop_all()
+        signal.signal(signal.SIGTERM, prev)
         for n, p in kids.procs.items():
             rcs[n] = p.returncode
     return rcs
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def collect(sc, out: Path) -> dict:

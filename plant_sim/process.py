@@ -136,7 +136,7 @@ class PlantProcess:
     # -- lockstep ----------------------------------------------------------------------------
     def _wait_command(self, k: int) -> ThrusterCommand:
         deadline = time.monotonic() + self.pa.cmd_timeout
-        while True:
+        while not self._stop:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise TimeoutError(f"lockstep: no command for tick {k} within {self.pa.cmd_timeout:g} s")
@@ -145,6 +145,7 @@ class PlantProcess:
                     if m.tick == k:
                         return m
                     self.stale_commands += 1
+        raise KeyboardInterrupt("stopped by signal")
 
     def _lockstep(self) -> None:
         k = 0

@@ -1,0 +1,1 @@
+"""The ``auv`` command line: one entry point, a subcommand per job."""
