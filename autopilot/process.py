@@ -51,7 +51,11 @@ class AutopilotProcess:
         self.lockstep_wait = lockstep_wait
         self.lockstep_missing = 0
         self.phase = phase
-        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic)
+        self.t_tick = -self.period                    # lockstep: time of the last tick taken
+        self.next_tick = 0
+        self.unexpected_ticks = 0
+        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
+                           horizon=self._horizon)
         self.tr = open_transport(pa.transport, [*SAMPLE_KINDS, "tick", "control"], self.inbox)
         self.seen = {k: 0 for k in SAMPLE_KINDS}     # newest seq received per sensor topic
         self.safe = False
@@ -70,6 +74,17 @@ class AutopilotProcess:
         eta0, nu0 = launch_pose(self.pa.scenario)
         ap.feed([InsSample(0.0, 0.0, eta0[3:], nu0[3:], nu0[:3], eta0[:3])])
         ap.step(0.02)
+
+    def _horizon(self, kind: str) -> float:
+        """Latest plausible time of a message (see Inbox): lockstep, the next tick's time
+        (its samples are measured no later); realtime, now plus a clock margin."""
+        if kind == "control":
+            return float("inf")
+        if self.pa.clock == "lockstep":
+            return self.t_tick + self.period * 1.001 + 1e-9
+        if self.t0 is None:
+            return 0.05
+        return time.monotonic() - self.t0 + 0.05
 
     def _take(self, msgs: list) -> list:
         """Feed samples to the autopilot; return the other messages."""
@@ -147,7 +162,13 @@ class AutopilotProcess:
             now = time.monotonic()
             msgs = early + self.inbox.drain(timeout=0.0 if early else 0.2)
             early = []
-            pending += [m for m in self._take(msgs) if m.kind == "tick"]
+            for m in self._take(msgs):
+                if m.kind != "tick":
+                    continue
+                if m.tick != self.next_tick + len(pending):
+                    self.unexpected_ticks += 1         # not the tick the protocol is at: dropped
+                    continue
+                pending.append(m)
             if not pending:
                 self._check_sensors(now, float("nan"))
                 continue
@@ -163,6 +184,8 @@ class AutopilotProcess:
                               f"{self.lockstep_wait:g} s; stepping without them")
             pending.pop(0)
             self.last_sensor_wall = now
+            self.t_tick = tick.t
+            self.next_tick = tick.tick + 1
             if tick.final:
                 break
             t_start = time.perf_counter()
@@ -187,7 +210,7 @@ class AutopilotProcess:
         out = {"loop": self.stats.summary(), "clock": self.pa.clock,
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits,
-               "lockstep_missing": self.lockstep_missing, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
+               "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))

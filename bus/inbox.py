@@ -3,7 +3,11 @@
 A transport's receive thread hands each payload to ``Inbox.put`` (zenoh: bytes per key; CAN:
 a message already reassembled from frames). ``put`` stamps the arrival with the receiver's
 own clock, decodes and checks it, and queues only good messages; a bad one is counted per
-topic with its reason (size, version, type, vehicle, nonfinite, range, stale) and dropped.
+topic with its reason (size, version, type, vehicle, nonfinite, range, stale, future) and
+dropped. ``horizon(kind)``, when given, is the latest time a message of that kind can
+plausibly carry (the receiver's notion of now): a later one is counted as ``future`` and
+dropped, so that one forged or corrupted message with a far-future time cannot make every
+real message after it look stale.
 It never raises into the transport's thread. The owner's loop takes messages with ``drain``
 (non-blocking or with a timeout), in arrival order.
 """
@@ -30,9 +34,11 @@ class TopicStats:
 
 
 class Inbox:
-    def __init__(self, codec: Codec, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, codec: Codec, clock: Callable[[], float] = time.monotonic,
+                 horizon: Callable[[str], float] | None = None) -> None:
         self.codec = codec
         self.clock = clock
+        self.horizon = horizon
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
         self.stats: dict[str, TopicStats] = {}
@@ -62,6 +68,9 @@ class Inbox:
         except Exception:                       # anything else a payload can provoke
             self.reject(kind, "malformed")
             return
+        if self.horizon is not None and t > self.horizon(kind):
+            self.reject(kind, "future")
+            return
         with self._lock:
             last = self._last.get(kind)
             if kind != "control" and last is not None and (t < last[0] or seq == last[1]):
@@ -69,11 +78,15 @@ class Inbox:
                 return
             self._last[kind] = (t, seq)
             self._stats(kind).ok += 1
-        self._q.put(msg)
+        self._q.put((t_arr, msg))
 
     def drain(self, timeout: float = 0.0) -> list[Any]:
         """All queued messages; with ``timeout`` > 0 wait that long for the first one."""
-        out: list[Any] = []
+        return [m for _, m in self.drain_stamped(timeout)]
+
+    def drain_stamped(self, timeout: float = 0.0) -> list[tuple[float, Any]]:
+        """As ``drain``, with each message's arrival stamp: [(t_arrival, msg), ...]."""
+        out: list[tuple[float, Any]] = []
         if timeout > 0:
             try:
                 out.append(self._q.get(timeout=timeout))

@@ -58,13 +58,10 @@ def scenario_overrides(args: argparse.Namespace) -> dict:
 
 def load_for_process(args: argparse.Namespace, role: str) -> ProcessArgs | None:
     """Scenario + options, validated; None after printing a one-line error."""
-    from autopilot.core import MemoryLog
-    from autopilot.factory import build_autopilot
     from batch.scenario import load_scenario
     try:
         sc = load_scenario(args.scenario, scenario_overrides(args))
         check_hil_scenario(sc)
-        build_autopilot(sc, MemoryLog())            # the whole scenario is valid before anything runs
         tc = TransportConfig(kind=args.transport, vehicle=args.vehicle,
                              n_thr=sc.vehicle.thrusters.n, endpoint=args.endpoint,
                              listen=args.listen, can_interface=args.can_interface,
@@ -78,7 +75,10 @@ def load_for_process(args: argparse.Namespace, role: str) -> ProcessArgs | None:
 
 
 def check_hil_scenario(sc) -> None:
-    """The process stack runs output feedback on thrusters: the autopilot only sees sensors."""
+    """The process stack runs output feedback on thrusters: the autopilot only sees sensors.
+    Builds the autopilot once, so the whole scenario is valid before anything runs."""
+    from autopilot.core import MemoryLog
+    from autopilot.factory import build_autopilot
     if sc.controller is None:
         raise ConfigError(f"{sc.path.name}: a process run needs a controller (open-loop runs are batch only)")
     if sc.sensors is None or sc.observer is None:
@@ -90,6 +90,7 @@ def check_hil_scenario(sc) -> None:
     if sc.observer.string("feedback", default="estimate") != "estimate":
         raise ConfigError(f"{sc.path.name}: observer.feedback: a process run is output feedback "
                           "(estimate); truth feedback is a batch study")
+    build_autopilot(sc, MemoryLog())
 
 
 def log_event(role: str, text: str) -> None:

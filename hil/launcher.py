@@ -76,22 +76,28 @@ def wait_port(port: int, timeout: float) -> None:
 def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lockstep",
            overrides: dict | None = None, timeout: float = 600.0, rate: float | None = None,
            extra_plant: list[str] | None = None, extra_autopilot: list[str] | None = None,
-           echo=print) -> dict:
-    """Run the process stack; returns {"plant": rc, "autopilot": rc, "can_server": rc|None}."""
+           echo=print, endpoint: str | None = None, can_port: int | None = None) -> dict:
+    """Run the process stack; returns the exit codes {"plant": rc, "autopilot": rc, ...}.
+
+    ``endpoint`` (zenoh) defaults to a free loopback port; ``can_port`` names a CAN server
+    already running on 127.0.0.1 (default: start one)."""
     out.mkdir(parents=True, exist_ok=True)
     ov = json.dumps(overrides or {})
     common = [str(scenario), "--transport", transport, "--clock", clock, "--out", str(out),
               "--overrides", ov]
     if transport == "zenoh":
-        common += ["--endpoint", f"tcp/127.0.0.1:{free_port()}"]
+        common += ["--endpoint", endpoint or f"tcp/127.0.0.1:{free_port()}"]
     kids = Children()
     rcs: dict[str, int | None] = {}
     prev = signal.signal(signal.SIGTERM, _raise_interrupt)    # SIGTERM also stops the children
     try:
         if transport == "can":
-            port = free_port()
-            kids.start("can_server", [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "auv0",
-                                      "-H", "127.0.0.1", "-p", str(port)], out / "can_server.log")
+            port = can_port
+            if port is None:
+                port = free_port()
+                kids.start("can_server", [sys.executable, "-m", "can_remote", "-i", "virtual", "-c",
+                                          "auv0", "-H", "127.0.0.1", "-p", str(port)],
+                           out / "can_server.log")
             wait_port(port, 15.0)
             common += ["--can-interface", "remote", "--can-channel", f"ws://127.0.0.1:{port}/"]
         py = [sys.executable, "-m"]
@@ -175,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=None,
                     help="s of wall time before everything is stopped (default: duration x 3 + 120 "
                          "in realtime, duration + 300 in lockstep)")
+    ap.add_argument("--set", dest="overrides", default="{}",
+                    help='JSON object merged into the scenario, e.g. \'{"reference": {"t_ramp": 5}}\'')
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -182,9 +190,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from batch.scenario import load_scenario
     con = Console(stderr=False)
-    over: dict = {}
+    try:
+        over = json.loads(args.overrides)
+        if not isinstance(over, dict):
+            raise ValueError("expected a JSON object")
+    except ValueError as exc:
+        con.print(f"[red]--set:[/red] {exc}")
+        return 2
     if args.observer:
-        over = {**DEFAULT_OBSERVER, "observer": {**DEFAULT_OBSERVER["observer"], "type": args.observer}}
+        from batch.scenario import merge
+        over = merge({**DEFAULT_OBSERVER, "observer": {**DEFAULT_OBSERVER["observer"],
+                                                       "type": args.observer}}, over)
     if args.duration is not None:
         over["duration"] = args.duration
     try:

@@ -46,10 +46,12 @@ class PlantProcess:
         self.every = control_steps(1.0 / sc.control_rate, sc.dt)
         self.n_steps = int(round(sc.duration / sc.dt))
         self._warm_up()
-        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic)
+        self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
+                           horizon=self._horizon)
         self.tr = open_transport(pa.transport, ["thrusters", "control"], self.inbox)
         self.log = ChunkedLog(pa.out, "plant", chunk_rows=pa.chunk_rows)
         self.u = np.zeros(self.plant.n_u)
+        self.cmd_t = float("nan")                     # time of the command held (its tick's t)
         self.published = {k: 0 for k in ("ins", "depth", "beacon")}
         self.cmd_timeouts = 0
         self.commands = 0
@@ -57,6 +59,13 @@ class PlantProcess:
         self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
         self.latency = Histogram()
         self._stop = False
+
+    def _horizon(self, kind: str) -> float:
+        """Latest plausible time of a message (see Inbox): a command is for now or earlier
+        (lockstep: exactly now; realtime: plus a clock margin)."""
+        if kind == "control":
+            return float("inf")
+        return self.plant.t + (1e-9 if self.pa.clock == "lockstep" else 0.05)
 
     def _warm_up(self) -> None:
         """Load/compile the numba kernels before the run (not counted as a stall)."""
@@ -67,7 +76,8 @@ class PlantProcess:
 
     def _record(self) -> None:
         p = self.plant
-        self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy())
+        self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy(),
+                        cmd_t=self.cmd_t)
 
     def _publish_samples(self, wall: float | None = None) -> None:
         for smp in self.suite.poll(self.plant):
@@ -78,6 +88,7 @@ class PlantProcess:
 
     def _take_command(self, msg: ThrusterCommand, wall: float) -> None:
         self.u = np.array(msg.thrust, dtype=float)
+        self.cmd_t = msg.t
         self.commands += 1
         while self._ins_pub and self._ins_pub[0][0] <= msg.t + 1e-9:
             t_meas, w = self._ins_pub.popleft()
@@ -176,9 +187,9 @@ class PlantProcess:
                 break
             sched.wait()
             now = time.monotonic()
-            for m in self.inbox.drain():
+            for t_arr, m in self.inbox.drain_stamped():
                 if m.kind == "thrusters":
-                    self._take_command(m, now)
+                    self._take_command(m, t_arr)
                     last_cmd = now
                     if timed_out:
                         log_event("plant", f"t={self.plant.t:.2f}: commands again")
@@ -219,8 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     pa = load_for_process(args, "plant")
     if pa is None:
         return 2
-    if pa.clock == "lockstep":
-        pa.cmd_timeout = max(pa.cmd_timeout, 10.0)
+    if not args.cmd_timeout > 0 or args.truth_every < 1:
+        print("plant: --cmd-timeout must be > 0 and --truth-every >= 1", file=sys.stderr)
+        return 2
+    pa.cmd_timeout = max(args.cmd_timeout, 10.0) if pa.clock == "lockstep" else args.cmd_timeout
+    pa.truth_every = args.truth_every
     proc = PlantProcess(pa)
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     try:

@@ -1,0 +1,391 @@
+"""The process stack for real: plant and autopilot as OS processes over zenoh (loopback TCP)
+or CAN frames (python-can-remote on loopback), lockstep and realtime clocks, faults.
+
+Every process a test starts is stopped by PID in a ``finally`` (the launcher does it for the
+runs it owns). Timing bounds are generous: this 2-core machine stalls 10-25 ms now and then.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+
+from batch.closed_loop import run_closed_loop
+from batch.scenario import load_scenario
+from hil.launcher import free_port, launch
+from hil.log import read_log
+from tests.conftest import ROOT
+
+SC = ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml"
+SHORT = {"duration": 30.0, "reference": {"t_ramp": 5.0}}
+
+
+def batch(over: dict):
+    sc = load_scenario(SC, over)
+    return sc, run_closed_loop(sc)
+
+
+def logs(out: Path) -> tuple[dict, dict, dict, dict]:
+    return (read_log(out, "plant"), read_log(out, "autopilot"),
+            json.loads((out / "plant_stats.json").read_text()),
+            json.loads((out / "autopilot_stats.json").read_text()))
+
+
+def plant_states(res) -> np.ndarray:
+    s = res.sim
+    return np.hstack([s.position, s.quaternion, s.nu, s.thrust])
+
+
+def run_stack(tmp: Path, transport: str = "zenoh", clock: str = "lockstep", over: dict | None = None,
+              timeout: float = 240.0, **kw) -> dict:
+    rcs = launch(SC, tmp, transport, clock, over or SHORT, timeout=timeout, echo=lambda *_: None, **kw)
+    assert rcs["plant"] == 0 and rcs["autopilot"] == 0, (rcs, (tmp / "plant.log").read_text()[-2000:],
+                                                          (tmp / "autopilot.log").read_text()[-2000:])
+    return rcs
+
+
+def no_stack_processes(pids: list[int]) -> bool:
+    return not any(psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE
+                   for p in pids)
+
+
+# 1. Lockstep: the same computation as the in-process run --------------------------------
+def test_lockstep_over_zenoh_is_bit_identical_to_the_batch_run(tmp_path):
+    run_stack(tmp_path)
+    pl, al, ps, ast = logs(tmp_path)
+    _, res = batch(SHORT)
+    assert pl["x"].shape == plant_states(res).shape
+    assert np.array_equal(pl["x"], plant_states(res))              # every plant step, every state
+    assert np.array_equal(al["u_cmd"], res.log["u_cmd"])            # every command
+    assert np.array_equal(al["est_eta"], res.log["est_eta"])        # every estimate
+    assert ast["loop"]["ticks"] == len(res.log["t"])
+    assert ps["stale_commands"] == 0 and ast["lockstep_missing"] == 0
+
+
+def test_lockstep_over_can_differs_only_by_the_dbc_quantisation(tmp_path):
+    run_stack(tmp_path, transport="can")
+    pl, al, _, ast = logs(tmp_path)
+    _, res = batch(SHORT)
+    X = plant_states(res)
+    assert pl["x"].shape == X.shape and ast["lockstep_missing"] == 0
+    assert not np.array_equal(pl["x"], X)                           # CAN really quantises
+    dp = np.abs(pl["x"][:, :3] - X[:, :3]).max()
+    du = np.abs(al["u_cmd"] - res.log["u_cmd"]).max()
+    # INS angles at 2.5e-5 rad, velocities at 2.5e-4 m/s, times at 1e-4 s (bus/can_layout.py):
+    # over 30 s the trajectories stay within centimetres
+    assert 0 < dp < 0.05, dp
+    assert du < 5.0, du                                             # N, of commands up to ~700 N
+
+
+# 2. Realtime: rates and sensor timing -----------------------------------------------------
+@pytest.mark.parametrize("rate", [50.0, 200.0])
+def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
+    over = {"duration": 6.0, "reference": {"t_ramp": 2.0}, "controller": {"rate": rate},
+            "sensor_overrides": {"ins": {"dropout": 0.1}, "beacon": {"rate": 2.0, "dropout": 0.3}}}
+    run_stack(tmp_path, clock="realtime", over=over, timeout=60.0)
+    _, al, ps, ast = logs(tmp_path)
+    loop = ast["loop"]
+    assert loop["rate_hz"] == pytest.approx(rate, rel=0.01)          # mean achieved rate +-1 %
+    assert loop["ticks"] >= 0.95 * rate * 6.0
+    T = ps["sim_time_s"]
+    sens = ps["sensors"]
+    for kind, hz in (("ins", 50.0), ("depth", 10.0), ("beacon", 2.0)):
+        s = sens[kind]
+        assert abs(s["measured"] - hz * T) <= 1, (kind, s)
+        assert s["published"] == s["measured"] - s["dropped"] or kind == "beacon"   # late fixes
+        got = ast["rx"].get(kind, {}).get("ok", 0)
+        assert got == s["published"], (kind, got, s)                  # loopback loses nothing
+    ins = sens["ins"]
+    p, n = 0.1, ins["measured"]
+    assert abs(ins["dropped"] / n - p) < 4 * np.sqrt(p * (1 - p) / n)
+    assert ps["cmd_timeouts"] == 0 and ast["safe_events"] == 0
+
+
+# 3. Faults --------------------------------------------------------------------------------
+class Stack:
+    """Plant and autopilot started by hand (so a test can kill one); stopped in close()."""
+
+    def __init__(self, tmp: Path, over: dict, clock: str = "realtime", extra_plant=(), extra_ap=()):
+        self.tmp = tmp
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        common = [str(SC), "--clock", clock, "--out", str(tmp), "--endpoint", ep,
+                  "--overrides", json.dumps(over)]
+        self.procs: dict[str, subprocess.Popen] = {}
+        for name, mod, extra in (("plant", "plant_sim", extra_plant), ("autopilot", "autopilot", extra_ap)):
+            f = open(tmp / f"{name}.log", "w")
+            self.procs[name] = subprocess.Popen([sys.executable, "-m", mod, *common, *extra], stdout=f,
+                                                stderr=subprocess.STDOUT, start_new_session=True)
+            f.close()
+
+    def log(self, name: str) -> str:
+        return (self.tmp / f"{name}.log").read_text()
+
+    def wait_log(self, name: str, text: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log(name):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def close(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def test_killing_the_autopilot_makes_the_plant_zero_thrust_within_its_timeout(tmp_path):
+    over = {"duration": 8.0, "reference": {"t_ramp": 2.0}}
+    st = Stack(tmp_path, over, extra_plant=["--cmd-timeout", "0.3"])
+    try:
+        assert st.wait_log("autopilot", "start:", 60.0)
+        time.sleep(2.0)
+        st.procs["autopilot"].kill()
+        assert st.procs["plant"].wait(timeout=30) == 0                # the plant keeps running
+    finally:
+        st.close()
+    pl = read_log(tmp_path, "plant")
+    ps = json.loads((tmp_path / "plant_stats.json").read_text())
+    assert ps["cmd_timeouts"] == 1 and "thrust zeroed" in st.log("plant")
+    u, t = pl["u"], pl["t"]
+    t_last_cmd = np.nanmax(pl["cmd_t"])                               # the last command received
+    zero = np.all(u == 0, axis=1)
+    t_zero = t[np.flatnonzero(zero & (t > t_last_cmd))[0]]
+    assert np.any(u[(t > 1.0) & (t < t_last_cmd)] != 0)               # it was thrusting before
+    assert t_zero - t_last_cmd <= 0.3 + 0.15                          # within the timeout (+ stall)
+    assert np.all(zero[t > t_zero])                                   # and stays zero
+
+
+def test_killing_the_plant_makes_the_autopilot_report_sensor_loss_and_go_safe(tmp_path):
+    over = {"duration": 60.0, "reference": {"t_ramp": 2.0}}
+    st = Stack(tmp_path, over, extra_ap=["--sensor-timeout", "0.5"])
+    try:
+        assert st.wait_log("autopilot", "start:", 60.0)
+        time.sleep(1.5)
+        t_kill = time.monotonic()
+        st.procs["plant"].kill()
+        assert st.wait_log("autopilot", "SAFE: sensor loss", 5.0)
+        assert time.monotonic() - t_kill < 0.5 + 1.0
+        assert st.procs["autopilot"].poll() is None                   # still running, safe
+        st.procs["autopilot"].terminate()
+        st.procs["autopilot"].wait(timeout=10)
+    finally:
+        st.close()
+    ast = json.loads((tmp_path / "autopilot_stats.json").read_text())
+    assert ast["safe_events"] == 1
+
+
+# 4. Garbage on the bus ------------------------------------------------------------------
+def _zenoh_garbage(endpoint: str, stop: threading.Event, counts: dict) -> None:
+    """Random bytes, NaN payloads, wrong versions / vehicles on every key (bounded)."""
+    from bus.wire import HEADER, SPECS, VERSION, key
+    from bus.zenoh_transport import open_session
+    rng = np.random.default_rng(7)
+    with open_session(endpoint, listen=False) as s:
+        pubs = {k: s.declare_publisher(key(0, k)) for k in SPECS}
+        n = 0
+        while not stop.is_set() and n < 20000:
+            for kind, pub in pubs.items():
+                sp = SPECS[kind]
+                r = rng.integers(4)
+                if r == 0:
+                    data = rng.bytes(int(rng.integers(0, 200)))
+                else:
+                    body = np.full(sp.length(4), np.nan) if r == 1 else rng.normal(size=sp.length(4)) * 1e7
+                    ver = VERSION + 1 if r == 2 else VERSION
+                    data = HEADER.pack(ver, sp.type_id, 0 if r != 3 else 9, 0, 1, 0.0) + body.tobytes()
+                pub.put(data)
+                n += 1
+            time.sleep(0.001)
+        counts["sent"] = n
+
+
+def test_garbage_on_every_zenoh_key_is_counted_and_changes_nothing_in_lockstep(tmp_path):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    stop, counts = threading.Event(), {}
+    inj = threading.Thread(target=_zenoh_garbage, args=(ep, stop, counts))
+    try:
+        inj.start()                                   # connects once the plant listens
+        run_stack(tmp_path, endpoint=ep)
+    finally:
+        stop.set()
+        inj.join(timeout=30)
+    pl, al, ps, ast = logs(tmp_path)
+    assert counts["sent"] > 1000
+    bad_ap = sum(v for c in ast["rx"].values() for k, v in c.items() if k != "ok")
+    bad_pl = sum(v for c in ps["rx"].values() for k, v in c.items() if k != "ok")
+    assert bad_ap > 500 and bad_pl > 100, (ast["rx"], ps["rx"])
+    _, res = batch(SHORT)
+    assert np.array_equal(pl["x"], plant_states(res))              # identical to the clean run
+    assert np.array_equal(al["u_cmd"], res.log["u_cmd"])
+
+
+def test_random_frames_on_every_can_id_are_counted_and_the_run_completes(tmp_path):
+    import can
+
+    from bus.can_layout import LAYOUT
+    port = free_port()
+    srv = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "auv0",
+                            "-H", "127.0.0.1", "-p", str(port)], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL, start_new_session=True)
+    stop = threading.Event()
+    sent = {"n": 0}
+
+    def inject():
+        rng = np.random.default_rng(11)
+        ids = [f.base_id for f in LAYOUT.values()] + [0x7FF, 0x001, 0x333]
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                bus = can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/")
+                break
+            except Exception:
+                if time.monotonic() > deadline:
+                    return
+                time.sleep(0.1)
+        try:
+            while not stop.is_set() and sent["n"] < 5000:
+                fid = int(rng.choice(ids)) | int(rng.integers(0, 2))     # own and another vehicle
+                bus.send(can.Message(arbitration_id=fid, is_extended_id=False,
+                                     data=rng.bytes(int(rng.integers(0, 9)))))
+                sent["n"] += 1
+                time.sleep(0.004)
+        finally:
+            bus.shutdown()
+
+    inj = threading.Thread(target=inject)
+    try:
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            try:
+                import socket
+                with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                    break
+            except OSError:
+                time.sleep(0.05)
+        inj.start()
+        rcs = launch(SC, tmp_path, "can", "lockstep", SHORT, timeout=300, echo=lambda *_: None,
+                     can_port=port)
+        assert rcs["plant"] == 0 and rcs["autopilot"] == 0, rcs
+    finally:
+        stop.set()
+        inj.join(timeout=30)
+        srv.terminate()
+        srv.wait(timeout=10)
+    pl, al, ps, ast = logs(tmp_path)
+    assert sent["n"] > 500
+    bad_ap = sum(v for c in ast["rx"].values() for k, v in c.items() if k != "ok")
+    assert bad_ap > 100, ast["rx"]
+    sc, res = batch(SHORT)
+    from batch.closed_loop import ClosedLoopResult
+    from batch.metrics import closed_loop_metrics
+    from hil.launcher import collect
+    m = collect(sc, tmp_path)["metrics"]
+    ref = closed_loop_metrics(sc, res)
+    # a random frame that lands on a live multiplexed message drops that message (CAN has no
+    # source authentication); the tracking stays that of the clean run
+    assert m["rms_pos_error_m"] == pytest.approx(ref["rms_pos_error_m"], rel=0.05)
+    assert isinstance(res, ClosedLoopResult)
+
+
+# 5. The launcher cleans up ----------------------------------------------------------------
+def test_launcher_leaves_no_child_after_success_and_after_a_child_failure(tmp_path):
+    me = psutil.Process()
+    seen: set[int] = set()
+    stop = threading.Event()
+
+    def watch():
+        while not stop.is_set():
+            seen.update(p.pid for p in me.children(recursive=True))
+            time.sleep(0.05)
+
+    w = threading.Thread(target=watch)
+    w.start()
+    try:
+        run_stack(tmp_path / "ok", over={"duration": 6.0, "reference": {"t_ramp": 2.0}})
+        rcs = launch(SC, tmp_path / "bad", "zenoh", "lockstep", {"duration": 6.0, "reference": {"t_ramp": 2.0}},
+                     timeout=60, echo=lambda *_: None, extra_autopilot=["--rate", "5000"])
+    finally:
+        stop.set()
+        w.join()
+    assert rcs["autopilot"] == 2 and rcs["plant"] != 0                 # failed, and said so
+    assert len(seen) >= 4
+    assert no_stack_processes(sorted(seen))
+
+
+def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
+    cmd = [sys.executable, "-m", "cli.main", "hil", str(SC), "--clock", "realtime", "--duration", "60",
+           "--set", json.dumps({"reference": {"t_ramp": 2.0}}), "--out", str(tmp_path), "--no-plots",
+           "--transport", "can"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT,
+                         start_new_session=True)
+    kids: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        log = tmp_path / "autopilot.log"
+        while time.monotonic() < deadline and not (log.exists() and "start:" in log.read_text()):
+            kids.update(c.pid for c in psutil.Process(p.pid).children(recursive=True))
+            time.sleep(0.1)
+        kids.update(c.pid for c in psutil.Process(p.pid).children(recursive=True))
+        assert len(kids) >= 3                                          # CAN server, plant, autopilot
+        os.kill(p.pid, signal.SIGINT)                                  # Ctrl-C
+        out, _ = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        for k in kids:
+            if psutil.pid_exists(k):
+                os.kill(k, signal.SIGKILL)
+    assert p.returncode != 0 and b"interrupted" in out
+    assert no_stack_processes(sorted(kids))
+
+
+# 6. Memory stays flat over a long run -------------------------------------------------------
+def test_memory_stays_flat_over_30_minutes_of_lockstep(tmp_path):
+    over = {"duration": 1800.0, "reference": {"t_ramp": 60.0}}
+    me = psutil.Process()
+    rss: dict[int, list[float]] = {}
+    stop = threading.Event()
+
+    def sample():
+        while not stop.is_set():
+            for c in me.children(recursive=True):
+                try:
+                    rss.setdefault(c.pid, []).append(c.memory_info().rss / 2 ** 20)
+                except psutil.Error:
+                    pass
+            time.sleep(0.5)
+
+    w = threading.Thread(target=sample)
+    w.start()
+    try:
+        run_stack(tmp_path, over=over, timeout=900)
+    finally:
+        stop.set()
+        w.join()
+    ps = json.loads((tmp_path / "plant_stats.json").read_text())
+    assert ps["sim_time_s"] == pytest.approx(1800.0)
+    for pid, series in rss.items():
+        if len(series) < 20:
+            continue
+        a = np.array(series)
+        q = len(a) // 4
+        growth = a[-q:].max() - a[q:2 * q].max()                      # after warm-up vs the end
+        # batch keeps ~0.24 MB per simulated second; 1350 s would be > 300 MB here
+        assert growth < 25.0, (pid, a[q:2 * q].max(), a[-q:].max())
