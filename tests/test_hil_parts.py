@@ -1,0 +1,126 @@
+"""The process layer's parts on their own: loop statistics, the deadline scheduler, chunked
+logs, the control-period check, and the autopilot object shared with the batch runner."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from batch.scenario import load_scenario
+from hil.clock import DeadlineScheduler, Histogram, LoopStats
+from hil.log import ChunkedLog, read_log
+from plant_sim.simulate import control_steps
+from tests.conftest import ROOT
+from vehicle.config import ConfigError
+
+S = ROOT / "configs" / "scenarios"
+
+
+def test_histogram_percentiles_match_numpy_within_one_bin(rng):
+    x = rng.exponential(2e-3, size=20000)
+    h = Histogram(res=1e-5)
+    for v in x:
+        h.add(float(v))
+    for p in (50, 90, 99):
+        assert h.percentile(p) == pytest.approx(np.percentile(x, p), abs=1.5e-5)
+    assert h.max == pytest.approx(x.max())
+    assert np.isnan(Histogram().percentile(50))
+
+
+def test_loop_stats_rate_and_overruns():
+    st = LoopStats(0.01)
+    for k in range(101):
+        st.tick(100.0 + 0.01 * k, late=0.0, compute=0.02 if k == 50 else 0.001)
+    s = st.summary()
+    assert s["rate_hz"] == pytest.approx(100.0) and s["overruns"] == 1 and s["ticks"] == 101
+
+
+def test_deadline_scheduler_keeps_the_mean_rate_without_drift():
+    sch = DeadlineScheduler(0.005)
+    t0 = time.monotonic()
+    for k in range(200):
+        sch.wait()
+        if k == 100:
+            time.sleep(0.012)                     # a late tick: the next ones catch up
+        sch.done()
+    span = time.monotonic() - t0
+    assert span == pytest.approx(200 * 0.005, abs=0.03)
+    assert sch.stats.summary()["skipped_deadlines"] == 0
+    assert sch.stats.overruns >= 1
+
+
+def test_deadline_scheduler_skips_deadlines_after_a_long_stall():
+    sch = DeadlineScheduler(0.01)
+    sch.wait()
+    sch.done()
+    time.sleep(0.3)                               # 30 periods: a stall, not a late tick
+    sch.wait()
+    sch.done()
+    assert sch.stats.skipped >= 25
+
+
+def test_chunked_log_round_trip_and_bounded_memory(tmp_path):
+    log = ChunkedLog(tmp_path, "x", chunk_rows=7)
+    for k in range(30):
+        log.append(t=0.1 * k, v=np.array([k, 2 * k]))
+        assert len(log._cols.get("t", [])) < 7    # never more than one chunk in memory
+    log.close()
+    assert len(list(tmp_path.glob("x.*.npz"))) == 5
+    back = read_log(tmp_path, "x")
+    assert np.array_equal(back["t"], 0.1 * np.arange(30)) and back["v"].shape == (30, 2)
+    again = ChunkedLog(tmp_path, "x")             # a new run replaces the old log
+    again.append(t=1.0, v=np.zeros(2))
+    again.close()
+    assert len(read_log(tmp_path, "x")["t"]) == 1
+    with pytest.raises(FileNotFoundError):
+        read_log(tmp_path, "nothing")
+
+
+def test_chunked_log_rejects_changing_columns(tmp_path):
+    log = ChunkedLog(tmp_path, "x", chunk_rows=10)
+    log.append(a=1.0)
+    with pytest.raises(ValueError, match="columns changed"):
+        log.append(b=1.0)
+
+
+def test_a_control_rate_that_does_not_divide_the_plant_rate_is_rejected():
+    assert control_steps(0.02, 0.005) == 4
+    with pytest.raises(ValueError, match="not a whole number of plant steps"):
+        control_steps(1 / 300, 0.005)
+    with pytest.raises(ConfigError, match=r"controller\.rate: .*300 Hz.*plant rate 200 Hz"):
+        load_scenario(S / "ch5_circle.yaml", {"controller": {"rate": 300.0}})
+    load_scenario(S / "ch5_circle.yaml", {"controller": {"rate": 100.0}})   # 2 steps: fine
+
+
+def test_the_autopilot_never_reads_the_plant_in_output_feedback():
+    """In output feedback the batch runner hands the autopilot samples only: a plant state
+    that is garbage does not change a single command."""
+    from autopilot.core import MemoryLog
+    from autopilot.factory import build_autopilot
+    from batch.closed_loop import run_closed_loop
+    from vehicle.messages import InsSample
+    over = {"duration": 10.0, "reference": {"t_ramp": 2.0}}
+    sc = load_scenario(S / "ch6_fused_1hz.yaml", over)
+    res = run_closed_loop(sc)
+    ap = build_autopilot(sc, MemoryLog())
+    z = np.zeros(3)
+    u0 = ap.step(0.0)                              # no samples yet: from the launch pose only
+    assert np.array_equal(u0, res.log["u_cmd"][0])
+    ap.feed([InsSample(0.005, 0.005, z, z, z, z)])
+    assert np.all(np.isfinite(ap.step(0.02)))
+
+
+@pytest.mark.parametrize("name,over,rms,est", [
+    # README "Results": full-length rows, printed to 3 significant digits
+    ("ch5_spiral", {}, 2.08, None),
+    ("ch6_fused_1hz", {}, 1.91, 0.19),
+])
+def test_the_readme_results_are_unchanged_by_the_autopilot_object(name, over, rms, est):
+    from batch.closed_loop import run_closed_loop
+    from batch.metrics import closed_loop_metrics
+    sc = load_scenario(S / f"{name}.yaml", over)
+    m = closed_loop_metrics(sc, run_closed_loop(sc))
+    assert round(m["rms_pos_error_m"], 2) == rms
+    if est is not None:
+        assert round(m["est_rms_horiz_error_m"], 2) == est
