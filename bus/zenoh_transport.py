@@ -76,7 +76,7 @@ class ZenohTransport:
         if pub is None:
             pub = self._pubs[kind] = self.session.declare_publisher(
                 key(self.cfg.vehicle, kind), allowed_destination=zenoh.Locality.REMOTE,
-                congestion_control=zenoh.CongestionControl.BLOCK)
+                congestion_control=zenoh.CongestionControl.BLOCK, express=True)
         seq = self._seq.get(kind, 0) + 1
         self._seq[kind] = seq
         pub.put(self.codec.encode(msg, seq))
