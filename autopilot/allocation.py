@@ -1,11 +1,11 @@
 """Thruster allocation, the one place where a generalised force becomes thruster forces.
 
-Three stages, chosen by what the law actuates and by the actuator (``build_allocation``):
+Chosen by what the law actuates and by the actuator (``autopilot.factory``):
 - ``PriorityAllocator``: laws with an actuated subset (underactuated PCH, backstepping). Rows
   the thrusters reach but the law does not actuate are commanded to zero, and attitude
   moments have priority over the translational request when the thrusters saturate.
 - ``PseudoInverse``: fully actuated laws (chapter 4 PCH) on thrusters; least squares.
-- ``Identity``: a fully actuated law on the ideal 6-DOF actuator.
+- none: a fully actuated law on the ideal 6-DOF actuator gets its tau as the command.
 """
 from __future__ import annotations
 

@@ -84,6 +84,7 @@ class Autopilot:
         self.estimate: Estimate | None = None
         self.n_ticks = 0
         self.n_bad_command = 0
+        self._theta_shape: tuple | None = None
 
     def feed(self, samples: Iterable[SensorSample]) -> None:
         self._pending.extend(samples)
@@ -118,8 +119,11 @@ class Autopilot:
         self.n_ticks += 1
         rec.update(t=t, eta_d=out.eta_d if out.eta_d is not None else ref.eta, ref_eta=ref.eta,
                    tau_cmd=out.tau, u_cmd=u, H_s=out.H_s)
-        if "theta_hat" in out.extra:
-            rec["theta_hat"] = out.extra["theta_hat"]
+        th = out.extra.get("theta_hat")
+        if th is not None or self._theta_shape is not None:    # same columns on every row
+            if th is not None:
+                self._theta_shape = np.shape(th)
+            rec["theta_hat"] = th if th is not None else np.full(self._theta_shape, np.nan)
         self.log.append(**rec)
         return u
 

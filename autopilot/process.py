@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -53,6 +54,7 @@ class AutopilotProcess:
         self.phase = phase
         self.t_tick = -self.period                    # lockstep: time of the last tick taken
         self.next_tick = 0
+        self._waited = -1
         self.unexpected_ticks = 0
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
                            horizon=self._horizon)
@@ -81,7 +83,7 @@ class AutopilotProcess:
         if kind == "control":
             return float("inf")
         if self.pa.clock == "lockstep":
-            return self.t_tick + self.period * 1.001 + 1e-9
+            return self.t_tick + self.period + 1e-3     # > the CAN time resolution (1e-4 s)
         if self.t0 is None:
             return 0.05
         return time.monotonic() - self.t0 + 0.05
@@ -104,26 +106,28 @@ class AutopilotProcess:
         return rest
 
     def handshake(self, timeout: float) -> None:
-        """Answer the plant's READY with READY until START (or, in lockstep, the first tick)."""
+        """Answer the plant's READY with READY until START (in lockstep the first tick also
+        counts as START). START carries the time left until the run's origin t0."""
         deadline = time.monotonic() + timeout
         ready_seen = False
         next_ready = 0.0
-        while True:
+        while not self._stop:
             now = time.monotonic()
             if now > deadline:
                 raise TimeoutError(f"no plant START within {timeout:g} s")
             if ready_seen and now >= next_ready:
-                self.tr.publish(Control(t=0.0, event=READY, role=AUTOPILOT, pid=_pid()))
+                self._publish(Control(t=0.0, event=READY, role=AUTOPILOT, pid=os.getpid()))
                 next_ready = now + 0.2
-            msgs = self.inbox.drain(timeout=0.05)
-            for i, m in enumerate(msgs):
-                if m.kind == "control" and m.role == PLANT:
-                    if m.event == READY:
-                        ready_seen = True
-                    elif m.event == START:
-                        self.t0 = m.t
-                        self._early = msgs[i + 1:]      # what came right after START
-                        return
+            msgs = self.inbox.drain_stamped(timeout=0.05)
+            for i, (t_arr, m) in enumerate(msgs):
+                if m.kind == "control" and m.role == PLANT and m.event == READY:
+                    ready_seen = True
+                elif (m.kind == "control" and m.role == PLANT and m.event == START) or \
+                        (m.kind == "tick" and self.pa.clock == "lockstep"):
+                    self.t0 = t_arr + (m.t if m.kind == "control" else 0.0)
+                    self._early = [x for _, x in msgs[i if m.kind == "tick" else i + 1:]]
+                    return
+        raise KeyboardInterrupt("stopped by signal")
 
     def _check_sensors(self, now: float, t: float) -> bool:
         if not self.safe and now - self.last_sensor_wall > self.sensor_timeout:
@@ -131,19 +135,23 @@ class AutopilotProcess:
             self.safe_events += 1
             log_event("autopilot", f"SAFE: sensor loss (no data for {self.sensor_timeout:g} s) at "
                       f"t={t:.2f}: zero thrust")
-            self.tr.publish(Control(t=t, event=SAFE, role=AUTOPILOT, pid=_pid()))
+            self._publish(Control(t=t, event=SAFE, role=AUTOPILOT, pid=os.getpid()))
         return self.safe
 
-    def _command(self, t: float, tick: int) -> None:
-        """One tick; the command sent is what the thrusters can do (saturated; the plant
-        saturates before its lag, so this changes nothing physical, and it fits the frames)."""
-        u = self.ap.safe_command() if self.safe else self.ap.step(t)
+    def _publish(self, msg) -> None:
+        """Send; a transport error is counted and reported once, never raised into the loop."""
         try:
-            self.tr.publish(ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u)))
-        except ValueError as exc:                     # never let a send error stop the loop
+            self.tr.publish(msg)
+        except Exception as exc:
             self.tx_errors += 1
             if self.tx_errors == 1:
-                log_event("autopilot", f"send error (counted, dropped): {exc}")
+                log_event("autopilot", f"send error (counted): {type(exc).__name__}: {exc}")
+
+    def _command(self, t: float, tick: int, safe: bool = False) -> None:
+        """One tick; the command sent is what the thrusters can do (saturated; the plant
+        saturates before its lag, so this changes nothing physical, and it fits the frames)."""
+        u = self.ap.safe_command() if safe else self.ap.step(t)
+        self._publish(ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u)))
 
     def run(self) -> None:
         self.handshake(self.pa.ready_timeout)
@@ -169,13 +177,15 @@ class AutopilotProcess:
                     self.unexpected_ticks += 1         # not the tick the protocol is at: dropped
                     continue
                 pending.append(m)
-            if not pending:
-                self._check_sensors(now, float("nan"))
+            if not pending:                            # no tick: the plant may be gone
+                self._check_sensors(now, self.t_tick)   # (reported; no command is due)
                 continue
             tick = pending[0]
             need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon}
             if any(self.seen[k] < n for k, n in need.items()):
-                self.lockstep_waits += 1               # its samples are still on the way
+                if tick.tick != self._waited:
+                    self._waited = tick.tick
+                    self.lockstep_waits += 1           # its samples are still on the way
                 if now - self.last_sensor_wall < self.lockstep_wait:
                     continue
                 self.lockstep_missing += 1             # lost (e.g. a corrupted CAN message)
@@ -188,8 +198,11 @@ class AutopilotProcess:
             self.next_tick = tick.tick + 1
             if tick.final:
                 break
+            if self.safe:
+                self.safe = False
+                log_event("autopilot", "ticks back: leaving the safe state")
             t_start = time.perf_counter()
-            self._command(tick.t, tick.tick)
+            self._command(tick.t, tick.tick)           # in lockstep every tick is answered
             self.stats.tick(now, 0.0, time.perf_counter() - t_start)
 
     def _realtime(self) -> None:
@@ -201,8 +214,7 @@ class AutopilotProcess:
             t = now - self.t0
             self._take(self._early + self.inbox.drain())
             self._early = []
-            self._check_sensors(now, t)
-            self._command(t, sched.k)
+            self._command(t, sched.k, safe=self._check_sensors(now, t))
             sched.done()
 
     def finish(self) -> dict:
@@ -220,16 +232,13 @@ class AutopilotProcess:
         self.tr.close()
 
 
-def _pid() -> int:
-    import os
-    return os.getpid()
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="autopilot", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     add_process_args(ap, listen_default=False)
-    ap.add_argument("--rate", type=float, default=None, help="control rate, Hz (default: the scenario's)")
+    ap.add_argument("--rate", type=float, default=None,
+                    help="realtime control rate, 1..1000 Hz (default: the scenario's; in lockstep "
+                         "the plant's ticks set the rate)")
     ap.add_argument("--sensor-timeout", type=float, default=1.0,
                     help="s without sensor data before the safe state (default 1)")
     ap.add_argument("--lockstep-wait", type=float, default=0.5,
@@ -243,6 +252,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     pa = load_for_process(args, "autopilot")
     if pa is None:
+        return 2
+    if args.rate is not None and pa.clock == "lockstep":
+        print("autopilot: --rate is for the realtime clock; in lockstep the scenario's "
+              "controller.rate sets the ticks", file=sys.stderr)
         return 2
     proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3,
                             args.lockstep_wait)

@@ -83,7 +83,7 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
     if "theta_hat" in log:
         th = log["theta_hat"]
         m["theta_hat_final"] = [float(x) for x in th[-1]]
-        m["theta_hat_max_abs"] = [float(x) for x in np.abs(th).max(axis=0)]
+        m["theta_hat_max_abs"] = [float(x) for x in np.nanmax(np.abs(th), axis=0)]
     return m
 
 

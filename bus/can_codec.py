@@ -40,7 +40,7 @@ class CanRangeError(ValueError):
 
 
 class Sink(Protocol):
-    def put(self, kind: str, payload: Any) -> None: ...
+    def put(self, kind: str, payload: Any) -> bool | None: ...
     def reject(self, kind: str, reason: str) -> None: ...
 
 
@@ -242,5 +242,5 @@ class CanReceiver:
         except wire.WireError as exc:
             self.sink.reject(kind, exc.reason)
             return
-        self._last[name] = new
-        self.sink.put(kind, msg)
+        if self.sink.put(kind, msg) is not False:      # commit the counters only when accepted
+            self._last[name] = new

@@ -54,8 +54,9 @@ class Inbox:
         with self._lock:
             self._stats(kind).bad[reason] += 1
 
-    def put(self, kind: str, payload: bytes | Any) -> None:
-        """Take one payload (bytes, or a decoded message from a frame codec) for topic ``kind``."""
+    def put(self, kind: str, payload: bytes | Any) -> bool:
+        """Take one payload (bytes, or a decoded message from a frame codec) for topic
+        ``kind``; True when it was accepted."""
         t_arr = self.clock()
         try:
             msg = self.codec.decode(bytes(payload), t_arr, expect=kind) \
@@ -64,21 +65,22 @@ class Inbox:
             seq = int(getattr(msg, "seq", 0))
         except WireError as exc:
             self.reject(kind, exc.reason)
-            return
+            return False
         except Exception:                       # anything else a payload can provoke
             self.reject(kind, "malformed")
-            return
+            return False
         if self.horizon is not None and t > self.horizon(kind):
             self.reject(kind, "future")
-            return
+            return False
         with self._lock:
             last = self._last.get(kind)
-            if kind != "control" and last is not None and (t < last[0] or seq == last[1]):
-                self._stats(kind).bad["stale"] += 1        # older than accepted, or a duplicate
-                return
+            if kind != "control" and last is not None and (t < last[0] or seq <= last[1]):
+                self._stats(kind).bad["stale"] += 1        # older than accepted, or a repeat
+                return False
             self._last[kind] = (t, seq)
             self._stats(kind).ok += 1
         self._q.put((t_arr, msg))
+        return True
 
     def drain(self, timeout: float = 0.0) -> list[Any]:
         """All queued messages; with ``timeout`` > 0 wait that long for the first one."""

@@ -28,6 +28,12 @@ class TransportConfig:
     def __post_init__(self) -> None:
         if self.kind not in TRANSPORTS:
             raise ValueError(f"transport must be one of {TRANSPORTS}, got {self.kind!r}")
+        if self.kind == "can" and not 0 <= self.vehicle <= 15:
+            raise ValueError(f"a CAN vehicle id is 0..15 (4 bits of the frame id), got {self.vehicle}")
+        if self.kind == "can" and self.can_interface == "remote" and \
+                not self.can_channel.startswith(("ws://127.0.0.1:", "ws://[::1]:")):
+            raise ValueError(f"the remote CAN server must be on loopback (ws://127.0.0.1:PORT/), "
+                             f"got {self.can_channel!r}")
 
 
 class Transport(Protocol):

@@ -18,7 +18,7 @@ from .inbox import Inbox
 from .transport import TransportConfig
 from .wire import SPECS, Codec, key, spec_of
 
-LOOPBACK = ("tcp/127.0.0.1:", "tcp/[::1]:", "tcp/localhost:")
+LOOPBACK = ("tcp/127.0.0.1:", "tcp/[::1]:")
 
 
 def loopback_config(endpoint: str, listen: bool) -> zenoh.Config:

@@ -51,6 +51,15 @@ class Children:
         return p
 
     def stop_all(self, grace: float = 5.0) -> None:
+        """SIGTERM, then SIGKILL after ``grace`` s; a second Ctrl-C cannot interrupt it."""
+        old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self._stop_all(grace)
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _stop_all(self, grace: float) -> None:
         for p in self.procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
@@ -61,16 +70,6 @@ class Children:
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
-
-
-def wait_port(port: int, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout:g} s")
 
 
 def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lockstep",
@@ -89,17 +88,16 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
         common += ["--endpoint", endpoint or f"tcp/127.0.0.1:{free_port()}"]
     kids = Children()
     rcs: dict[str, int | None] = {}
+    server = None
     prev = signal.signal(signal.SIGTERM, _raise_interrupt)    # SIGTERM also stops the children
     try:
         if transport == "can":
-            port = can_port
-            if port is None:
-                port = free_port()
-                kids.start("can_server", [sys.executable, "-m", "can_remote", "-i", "virtual", "-c",
-                                          "auv0", "-H", "127.0.0.1", "-p", str(port)],
-                           out / "can_server.log")
-            wait_port(port, 15.0)
-            common += ["--can-interface", "remote", "--can-channel", f"ws://127.0.0.1:{port}/"]
+            url = f"ws://127.0.0.1:{can_port}/" if can_port else None
+            if url is None:
+                from bus.can_transport import LoopbackCanServer
+                server = LoopbackCanServer(timeout=15.0, log_path=str(out / "can_server.log"))
+                url = server.url
+            common += ["--can-interface", "remote", "--can-channel", url]
         py = [sys.executable, "-m"]
         kids.start("plant", py + ["plant_sim", *common, *(extra_plant or [])], out / "plant.log")
         kids.start("autopilot", py + ["autopilot", *common, *(["--rate", str(rate)] if rate else []),
@@ -126,6 +124,8 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
         rcs["interrupted"] = 1
     finally:
         kids.stop_all()
+        if server is not None:
+            rcs["can_server"] = server.stop()
         signal.signal(signal.SIGTERM, prev)
         for n, p in kids.procs.items():
             rcs[n] = p.returncode
@@ -138,7 +138,6 @@ def _raise_interrupt(signum, frame):
 
 def collect(sc, out: Path) -> dict:
     """metrics.json, histories and plots from the processes' logs (as ``auv sim`` writes)."""
-    from autopilot.core import MemoryLog  # noqa: F401  (same log columns as the batch run)
     from batch.closed_loop import ClosedLoopResult
     from batch.metrics import closed_loop_metrics
     from batch.run import build_plant

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -58,6 +59,9 @@ class PlantProcess:
         self.stale_commands = 0
         self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
         self.latency = Histogram()
+        self.tx_errors = 0
+        self.t0: float | None = None
+        self.sched_stats: dict = {}
         self._stop = False
 
     def _horizon(self, kind: str) -> float:
@@ -65,7 +69,9 @@ class PlantProcess:
         (lockstep: exactly now; realtime: plus a clock margin)."""
         if kind == "control":
             return float("inf")
-        return self.plant.t + (1e-9 if self.pa.clock == "lockstep" else 0.05)
+        if self.pa.clock == "lockstep":
+            return self.plant.t + 1e-3                 # > the CAN time resolution (1e-4 s)
+        return (time.monotonic() - self.t0 if self.t0 is not None else 0.0) + 0.05
 
     def _warm_up(self) -> None:
         """Load/compile the numba kernels before the run (not counted as a stall)."""
@@ -74,6 +80,15 @@ class PlantProcess:
         p.step(np.zeros(p.n_u))
         _ = p.state
 
+    def _publish(self, msg) -> None:
+        """Send; a transport error is counted and reported once, never raised into the loop."""
+        try:
+            self.tr.publish(msg)
+        except Exception as exc:
+            self.tx_errors += 1
+            if self.tx_errors == 1:
+                log_event("plant", f"send error (counted): {type(exc).__name__}: {exc}")
+
     def _record(self) -> None:
         p = self.plant
         self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy(),
@@ -81,7 +96,7 @@ class PlantProcess:
 
     def _publish_samples(self, wall: float | None = None) -> None:
         for smp in self.suite.poll(self.plant):
-            self.tr.publish(smp)
+            self._publish(smp)
             self.published[smp.kind] += 1
             if wall is not None and smp.kind == "ins":
                 self._ins_pub.append((smp.t_meas, time.monotonic()))
@@ -99,50 +114,67 @@ class PlantProcess:
         """READY until the autopilot answers READY; then START (its t is the wall time origin)."""
         deadline = time.monotonic() + timeout
         next_ready = 0.0
-        while True:
+        while not self._stop:
             now = time.monotonic()
             if now > deadline:
                 raise TimeoutError(f"no autopilot READY within {timeout:g} s")
             if now >= next_ready:
-                self.tr.publish(Control(t=0.0, event=READY, role=PLANT, pid=_pid()))
+                self._publish(Control(t=0.0, event=READY, role=PLANT, pid=os.getpid()))
                 next_ready = now + 0.2
             for m in self.inbox.drain(timeout=0.05):
                 if m.kind == "control" and m.role == AUTOPILOT and m.event == READY:
                     return
+        raise KeyboardInterrupt("stopped by signal")
+
+    def _start(self, lead: float = 0.3) -> float:
+        """START, repeated every 0.1 s until the origin t0 (monotonic) comes; each carries the
+        time left until t0, so the clocks of different machines need not agree."""
+        t0 = time.monotonic() + lead
+        while True:
+            left = t0 - time.monotonic()
+            if left <= 0:
+                return t0
+            self._publish(Control(t=left, event=START, role=PLANT, pid=os.getpid()))
+            time.sleep(min(0.1, left))
 
     def run(self) -> dict:
         pa = self.pa
         self.handshake(pa.ready_timeout)
-        t0 = time.monotonic() + 0.2                  # a little time for START to arrive
-        self.tr.publish(Control(t=t0, event=START, role=PLANT, pid=_pid()))
+        self.t0 = self._start()
         log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s")
         self._record()
         wall0 = time.perf_counter()
-        diverged = None
+        self.diverged = None
         try:
             if pa.clock == "lockstep":
                 self._lockstep()
             else:
-                self._realtime(t0)
+                self._realtime(self.t0)
         except PlantDiverged as exc:
-            diverged = str(exc)
-        wall = time.perf_counter() - wall0
-        self.tr.publish(Control(t=self.plant.t, event=END, role=PLANT, pid=_pid()))
-        self.log.close()
-        stats = {
+            self.diverged = str(exc)
+        finally:
+            self.wall = time.perf_counter() - wall0
+            self._publish(Control(t=self.plant.t, event=END, role=PLANT, pid=os.getpid()))
+        return self.stats()
+
+    def stats(self) -> dict:
+        """Written to plant_stats.json, also when the run stopped early."""
+        wall = getattr(self, "wall", 0.0)
+        out = {
             "sim_time_s": self.plant.t, "wall_time_s": wall,
-            "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": diverged,
+            "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
-            "cmd_timeouts": self.cmd_timeouts,
+            "cmd_timeouts": self.cmd_timeouts, "tx_errors": self.tx_errors,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k]} for k, s in self.sensors.items()},
             "rx": self.inbox.counters(),
             "sensor_to_command_ms": {"p50": 1e3 * self.latency.percentile(50),
                                      "p99": 1e3 * self.latency.percentile(99),
                                      "max": 1e3 * self.latency.max, "n": self.latency.n},
+            "loop": self.sched_stats,
         }
-        (pa.out / "plant_stats.json").write_text(json.dumps(stats, indent=2))
-        return stats
+        (self.pa.out / "plant_stats.json").write_text(json.dumps(out, indent=2, default=float))
+        return out
 
     # -- lockstep ----------------------------------------------------------------------------
     def _wait_command(self, k: int) -> ThrusterCommand:
@@ -162,7 +194,7 @@ class PlantProcess:
         k = 0
         step = 0
         while step < self.n_steps and not self._stop:
-            self.tr.publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
+            self._publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
                                  n_depth=self.published["depth"], n_beacon=self.published["beacon"]))
             self._take_command(self._wait_command(k), time.monotonic())
             for _ in range(min(self.every, self.n_steps - step)):
@@ -171,15 +203,16 @@ class PlantProcess:
                 self._record()
                 self._publish_samples()
                 if step % self.pa.truth_every == 0:
-                    self.tr.publish(self.plant.state)
+                    self._publish(self.plant.state)
             k += 1
-        self.tr.publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
+        self._publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
                              n_depth=self.published["depth"], n_beacon=self.published["beacon"],
                              final=True))
 
     # -- realtime ----------------------------------------------------------------------------
     def _realtime(self, t0: float) -> None:
-        sched = DeadlineScheduler(self.plant.dt, t0=t0 + self.plant.dt)
+        # the plant never skips a step: after a stall it catches up, so sim time stays wall time
+        sched = DeadlineScheduler(self.plant.dt, t0=t0 + self.plant.dt, max_burst=10 ** 9)
         last_cmd = t0
         timed_out = False
         for step in range(self.n_steps):
@@ -205,17 +238,12 @@ class PlantProcess:
             self._record()
             self._publish_samples(wall=now)
             if (step + 1) % self.pa.truth_every == 0:
-                self.tr.publish(self.plant.state)
+                self._publish(self.plant.state)
             sched.done()
         self.sched_stats = sched.stats.summary()
 
     def close(self) -> None:
         self.tr.close()
-
-
-def _pid() -> int:
-    import os
-    return os.getpid()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -241,9 +269,10 @@ def main(argv: list[str] | None = None) -> int:
         stats = proc.run()
     except (TimeoutError, KeyboardInterrupt) as exc:
         log_event("plant", f"stopped: {exc or 'interrupted'}")
-        proc.log.close()
+        proc.stats()
         return 3
     finally:
+        proc.log.close()
         proc.close()
     log_event("plant", f"done: {stats['sim_time_s']:.1f} s simulated in {stats['wall_time_s']:.1f} s "
               f"({stats['real_time_factor']:.1f}x)")

@@ -370,7 +370,7 @@ def test_every_kind_round_trips_through_the_server(pair):
         assert len(rx) == 5
         for i, (a, b) in enumerate(zip(by_kind[k], rx)):
             assert_quantised(a, b)
-            assert b.seq == i and b.vehicle == 0
+            assert b.seq == i + 1 and b.vehicle == 0       # the n-th message has seq n
     rx = [m for m in got_p if m.kind == "thrusters"]
     for a, b in zip(by_kind["thrusters"], rx, strict=True):
         assert_quantised(a, b)

@@ -37,8 +37,9 @@ def actuation(model, ctrl):
     return Actuation(thr, True, alloc)
 
 
-def closed_loop(model, ctrl, ref, duration, eta0, nu0=(0,) * 6, rate=200.0, current=None, plant_model=None):
-    plant = Plant(plant_model or model, dt=0.005, actuator="ideal", current=current, seed=2)
+def closed_loop(model, ctrl, ref, duration, eta0, nu0=(0,) * 6, rate=200.0, current=None, plant_model=None,
+                dt=0.005):
+    plant = Plant(plant_model or model, dt=dt, actuator="ideal", current=current, seed=2)
     plant.reset(position=eta0[:3], euler=eta0[3:], nu=nu0)
     log = []
     act = actuation(model, ctrl)
@@ -260,7 +261,7 @@ def test_backstepping_tracks_in_ideal_conditions(mares_params):
     traj = Helix((0, 0), 20.0, 2.0, 0.08, SpeedProfile(1.0, 60.0, 800.0))
     k = BacksteppingGains(5.0, np.array([500.0, 1000, 1000]), np.array([10.0, 10]), np.array([-0.2, 0, 0]))
     res, log = closed_loop(m, Backstepping(m, k), traj, 60.0, np.array([20.0, 0, 2, 0, 0, np.pi / 2]),
-                           rate=500.0)
+                           rate=500.0, dt=0.002)      # (ran at 200 Hz before the period check)
     assert res.diverged_at is None
     err = np.linalg.norm(res.position[-1] - traj(60.0).eta[:3])
     assert err < 2.0

@@ -71,10 +71,14 @@ def test_lockstep_over_zenoh_is_bit_identical_to_the_batch_run(tmp_path):
     assert ps["stale_commands"] == 0 and ast["lockstep_missing"] == 0
 
 
-def test_lockstep_over_can_differs_only_by_the_dbc_quantisation(tmp_path):
-    run_stack(tmp_path, transport="can")
+@pytest.mark.parametrize("rates", [{}, {"plant": {"dt": 1 / 300}, "controller": {"rate": 60.0}}],
+                         ids=["200/50Hz", "300/60Hz"])
+def test_lockstep_over_can_differs_only_by_the_dbc_quantisation(tmp_path, rates):
+    from batch.scenario import merge
+    over = merge(SHORT, rates)        # 60 Hz ticks are not multiples of the 1e-4 s CAN time step
+    run_stack(tmp_path, transport="can", over=over)
     pl, al, _, ast = logs(tmp_path)
-    _, res = batch(SHORT)
+    _, res = batch(over)
     X = plant_states(res)
     assert pl["x"].shape == X.shape and ast["lockstep_missing"] == 0
     assert not np.array_equal(pl["x"], X)                           # CAN really quantises
@@ -196,19 +200,27 @@ def _zenoh_garbage(endpoint: str, stop: threading.Event, counts: dict) -> None:
     from bus.wire import HEADER, SPECS, VERSION, key
     from bus.zenoh_transport import open_session
     rng = np.random.default_rng(7)
-    with open_session(endpoint, listen=False) as s:
+    with open_session(endpoint, listen=False, timeout_s=120.0) as s:
         pubs = {k: s.declare_publisher(key(0, k)) for k in SPECS}
         n = 0
         while not stop.is_set() and n < 20000:
             for kind, pub in pubs.items():
                 sp = SPECS[kind]
-                r = rng.integers(4)
-                if r == 0:
-                    data = rng.bytes(int(rng.integers(0, 200)))
-                else:
-                    body = np.full(sp.length(4), np.nan) if r == 1 else rng.normal(size=sp.length(4)) * 1e7
-                    ver = VERSION + 1 if r == 2 else VERSION
-                    data = HEADER.pack(ver, sp.type_id, 0 if r != 3 else 9, 0, 1, 0.0) + body.tobytes()
+                r = int(rng.integers(6))
+                t, body = 0.0, rng.normal(size=sp.length(4))
+                ver, veh = VERSION, 0
+                if r == 1:
+                    body[:] = np.nan                             # non-finite values
+                elif r == 2:
+                    ver = VERSION + 1                            # another protocol version
+                elif r == 3:
+                    veh = 9                                      # another vehicle
+                elif r == 4:
+                    body *= 1e7                                  # right header, values out of range
+                elif r == 5:
+                    t = 1e6 + float(rng.random())                # from the far future
+                data = rng.bytes(int(rng.integers(0, 200))) if r == 0 else \
+                    HEADER.pack(ver, sp.type_id, veh, 0, int(rng.integers(1, 2 ** 31)), t) + body.tobytes()
                 pub.put(data)
                 n += 1
             time.sleep(0.001)
@@ -230,6 +242,8 @@ def test_garbage_on_every_zenoh_key_is_counted_and_changes_nothing_in_lockstep(t
     bad_ap = sum(v for c in ast["rx"].values() for k, v in c.items() if k != "ok")
     bad_pl = sum(v for c in ps["rx"].values() for k, v in c.items() if k != "ok")
     assert bad_ap > 500 and bad_pl > 100, (ast["rx"], ps["rx"])
+    reasons = {r for c in ast["rx"].values() for r in c}
+    assert {"size", "nonfinite", "version", "vehicle", "range", "future"} <= reasons, ast["rx"]
     _, res = batch(SHORT)
     assert np.array_equal(pl["x"], plant_states(res))              # identical to the clean run
     assert np.array_equal(al["u_cmd"], res.log["u_cmd"])
@@ -290,17 +304,22 @@ def test_random_frames_on_every_can_id_are_counted_and_the_run_completes(tmp_pat
     pl, al, ps, ast = logs(tmp_path)
     assert sent["n"] > 500
     bad_ap = sum(v for c in ast["rx"].values() for k, v in c.items() if k != "ok")
-    assert bad_ap > 100, ast["rx"]
-    sc, res = batch(SHORT)
-    from batch.closed_loop import ClosedLoopResult
-    from batch.metrics import closed_loop_metrics
-    from hil.launcher import collect
-    m = collect(sc, tmp_path)["metrics"]
-    ref = closed_loop_metrics(sc, res)
-    # a random frame that lands on a live multiplexed message drops that message (CAN has no
-    # source authentication); the tracking stays that of the clean run
-    assert m["rms_pos_error_m"] == pytest.approx(ref["rms_pos_error_m"], rel=0.05)
-    assert isinstance(res, ClosedLoopResult)
+    bad_pl = sum(v for c in ps["rx"].values() for k, v in c.items() if k != "ok")
+    assert bad_ap > 100 and bad_pl > 50, (ast["rx"], ps["rx"])
+    clean = tmp_path / "clean"
+    run_stack(clean, transport="can")
+    cl, cal, _, _ = logs(clean)
+    lost = ast["lockstep_missing"] + sum(ast["rx"].get(k, {}).get("incomplete", 0)
+                                         for k in ("ins", "depth", "beacon"))
+    if lost == 0:                     # no real message was hit: the same computation
+        assert np.array_equal(pl["x"], cl["x"]) and np.array_equal(al["u_cmd"], cal["u_cmd"])
+    else:                             # a random frame that lands inside a live multiplexed
+        # message drops it (CAN has no source authentication): the tracking stays that of
+        # the clean run
+        sc = load_scenario(SC, SHORT)
+        from hil.launcher import collect
+        a, b = collect(sc, tmp_path)["metrics"], collect(sc, clean)["metrics"]
+        assert a["rms_pos_error_m"] == pytest.approx(b["rms_pos_error_m"], rel=0.05)
 
 
 # 5. The launcher cleans up ----------------------------------------------------------------
@@ -345,6 +364,7 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
         assert len(kids) >= 3                                          # CAN server, plant, autopilot
         os.kill(p.pid, signal.SIGINT)                                  # Ctrl-C
         out, _ = p.communicate(timeout=30)
+        survivors = [k for k in kids if not no_stack_processes([k])]  # before any cleanup here
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
@@ -353,7 +373,7 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
             if psutil.pid_exists(k):
                 os.kill(k, signal.SIGKILL)
     assert p.returncode != 0 and b"interrupted" in out
-    assert no_stack_processes(sorted(kids))
+    assert survivors == []
 
 
 # 6. Memory stays flat over a long run -------------------------------------------------------

@@ -93,22 +93,27 @@ def test_a_control_rate_that_does_not_divide_the_plant_rate_is_rejected():
     load_scenario(S / "ch5_circle.yaml", {"controller": {"rate": 100.0}})   # 2 steps: fine
 
 
-def test_the_autopilot_never_reads_the_plant_in_output_feedback():
-    """In output feedback the batch runner hands the autopilot samples only: a plant state
-    that is garbage does not change a single command."""
-    from autopilot.core import MemoryLog
-    from autopilot.factory import build_autopilot
+def test_the_autopilot_never_reads_the_plant_in_output_feedback(monkeypatch):
+    """In output feedback the batch runner gives the autopilot sensor samples only: the law
+    is never handed the plant state, and the observer starts from the configured launch
+    pose (the scenario's initial pose plus its initial error), not from the plant."""
+    from autopilot.core import Autopilot
+    from autopilot.factory import launch_pose
     from batch.closed_loop import run_closed_loop
-    from vehicle.messages import InsSample
-    over = {"duration": 10.0, "reference": {"t_ramp": 2.0}}
-    sc = load_scenario(S / "ch6_fused_1hz.yaml", over)
+    calls = []
+    real = Autopilot.step
+    monkeypatch.setattr(Autopilot, "step", lambda self, t, feedback=None: (calls.append(feedback),
+                                                                          real(self, t, feedback))[1])
+    sc = load_scenario(S / "ch6_fused_1hz.yaml", {"duration": 10.0, "reference": {"t_ramp": 2.0}})
     res = run_closed_loop(sc)
-    ap = build_autopilot(sc, MemoryLog())
-    z = np.zeros(3)
-    u0 = ap.step(0.0)                              # no samples yet: from the launch pose only
-    assert np.array_equal(u0, res.log["u_cmd"][0])
-    ap.feed([InsSample(0.005, 0.005, z, z, z, z)])
-    assert np.all(np.isfinite(ap.step(0.02)))
+    assert len(calls) == len(res.log["t"]) == 500 and all(f is None for f in calls)
+    eta0, _ = launch_pose(sc)
+    assert np.allclose(eta0[:3] - sc.position0, [0.0, 0.0, 1.0])        # initial_error.position
+    truth_sc = load_scenario(S / "ch6_fused_1hz.yaml", {"duration": 10.0, "reference": {"t_ramp": 2.0},
+                                                       "observer": {"feedback": "truth"}})
+    calls.clear()
+    run_closed_loop(truth_sc)
+    assert all(f is not None for f in calls)                            # the state-feedback study
 
 
 @pytest.mark.parametrize("name,over,rms,est", [
