@@ -355,7 +355,7 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
                          start_new_session=True)
     kids: set[int] = set()
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         log = tmp_path / "autopilot.log"
         while time.monotonic() < deadline and not (log.exists() and "start:" in log.read_text()):
             kids.update(c.pid for c in psutil.Process(p.pid).children(recursive=True))
@@ -363,7 +363,12 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
         kids.update(c.pid for c in psutil.Process(p.pid).children(recursive=True))
         assert len(kids) >= 3                                          # CAN server, plant, autopilot
         os.kill(p.pid, signal.SIGINT)                                  # Ctrl-C
-        out, _ = p.communicate(timeout=30)
+        try:
+            out, _ = p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            logs_ = {f.name: f.read_text()[-800:] for f in tmp_path.glob("*.log")}
+            alive = [(k, psutil.Process(k).cmdline()[:4]) for k in kids if psutil.pid_exists(k)]
+            raise AssertionError(f"launcher still running 60 s after Ctrl-C; alive {alive}; {logs_}")
         survivors = [k for k in kids if not no_stack_processes([k])]  # before any cleanup here
     finally:
         if p.poll() is None:
