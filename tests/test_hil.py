@@ -412,5 +412,6 @@ def test_memory_stays_flat_over_30_minutes_of_lockstep(tmp_path):
         a = np.array(series)
         q = len(a) // 4
         growth = a[-q:].max() - a[q:2 * q].max()                      # after warm-up vs the end
+        print(f"pid {pid}: RSS after warm-up {a[q:2 * q].max():.1f} MB, at the end {a[-q:].max():.1f} MB")
         # batch keeps ~0.24 MB per simulated second; 1350 s would be > 300 MB here
         assert growth < 25.0, (pid, a[q:2 * q].max(), a[-q:].max())

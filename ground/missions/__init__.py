@@ -8,7 +8,7 @@ object or raises ``MissionFileError`` naming the file, the line (or JSON / YAML 
 field; every writer checks its items first and writes through a temporary file, so nothing
 half-built is ever returned, written or sent.
 """
-from .geo import geodetic_to_ned, ned_to_geodetic
+from vehicle.geo import geodetic_to_ned, ned_to_geodetic
 from .items import (MissionFileError, add_home, home_item, is_equal, strip_home, validate_items)
 from .plan import plan_dict, read_plan, write_plan
 from .scripted import (EVENT_TYPES, OWNERS, BeaconOutage, CurrentChange, Event, GcsLinkLoss,

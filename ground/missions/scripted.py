@@ -42,7 +42,7 @@ from vehicle.config import ConfigError, _Loader, load_yaml
 from vehicle.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_MISSION,
                              NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem, Origin)
 
-from .geo import geodetic_to_ned, ned_to_geodetic
+from vehicle.geo import geodetic_to_ned, ned_to_geodetic
 from .items import (ABSOLUTE_FRAMES, GLOBAL_FRAMES, POSITION_COMMANDS, MissionFileError, add_home,
                     read_text)
 
