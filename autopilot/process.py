@@ -55,6 +55,8 @@ class AutopilotProcess:
         self.t_tick = -self.period                    # lockstep: time of the last tick taken
         self.next_tick = 0
         self._waited = -1
+        self._last_cmd: ThrusterCommand | None = None
+        self.command_resends = 0
         self.unexpected_ticks = 0
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
                            horizon=self._horizon)
@@ -151,7 +153,8 @@ class AutopilotProcess:
         """One tick; the command sent is what the thrusters can do (saturated; the plant
         saturates before its lag, so this changes nothing physical, and it fits the frames)."""
         u = self.ap.safe_command() if safe else self.ap.step(t)
-        self._publish(ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u)))
+        self._last_cmd = ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u))
+        self._publish(self._last_cmd)
 
     def run(self) -> None:
         self.handshake(self.pa.ready_timeout)
@@ -172,6 +175,10 @@ class AutopilotProcess:
             early = []
             for m in self._take(msgs):
                 if m.kind != "tick":
+                    continue
+                if m.tick == self.next_tick - 1 and not pending and self._last_cmd is not None:
+                    self._publish(self._last_cmd)      # the plant repeats a tick: our command was lost
+                    self.command_resends += 1
                     continue
                 if m.tick != self.next_tick + len(pending):
                     self.unexpected_ticks += 1         # not the tick the protocol is at: dropped
@@ -222,7 +229,8 @@ class AutopilotProcess:
         out = {"loop": self.stats.summary(), "clock": self.pa.clock,
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits,
-               "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
+               "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks,
+               "command_resends": self.command_resends, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))

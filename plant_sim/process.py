@@ -60,6 +60,7 @@ class PlantProcess:
         self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
         self.latency = Histogram()
         self.tx_errors = 0
+        self.tick_resends = 0
         self.t0: float | None = None
         self.sched_stats: dict = {}
         self._stop = False
@@ -165,6 +166,7 @@ class PlantProcess:
             "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
             "cmd_timeouts": self.cmd_timeouts, "tx_errors": self.tx_errors,
+            "tick_resends": self.tick_resends,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k]} for k, s in self.sensors.items()},
             "rx": self.inbox.counters(),
@@ -177,13 +179,23 @@ class PlantProcess:
         return out
 
     # -- lockstep ----------------------------------------------------------------------------
-    def _wait_command(self, k: int) -> ThrusterCommand:
+    def _wait_command(self, k: int, tick: Tick) -> ThrusterCommand:
+        """Command k; Tick(k) is sent again every ``resend_s`` without it (a lossy bus can
+        drop the tick or the command: the autopilot answers a repeated tick with its last
+        command)."""
         deadline = time.monotonic() + self.pa.cmd_timeout
+        resend_s = 0.25
+        next_resend = time.monotonic() + resend_s
         while not self._stop:
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
             if left <= 0:
                 raise TimeoutError(f"lockstep: no command for tick {k} within {self.pa.cmd_timeout:g} s")
-            for m in self.inbox.drain(timeout=min(left, 0.5)):
+            if now >= next_resend:
+                self._publish(tick)
+                self.tick_resends += 1
+                next_resend = now + resend_s
+            for m in self.inbox.drain(timeout=min(left, next_resend - now, 0.5)):
                 if m.kind == "thrusters":
                     if m.tick == k:
                         return m
@@ -194,9 +206,10 @@ class PlantProcess:
         k = 0
         step = 0
         while step < self.n_steps and not self._stop:
-            self._publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
-                                 n_depth=self.published["depth"], n_beacon=self.published["beacon"]))
-            self._take_command(self._wait_command(k), time.monotonic())
+            tick = Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
+                        n_depth=self.published["depth"], n_beacon=self.published["beacon"])
+            self._publish(tick)
+            self._take_command(self._wait_command(k, tick), time.monotonic())
             for _ in range(min(self.every, self.n_steps - step)):
                 self.plant.step(self.u)
                 step += 1
