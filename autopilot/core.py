@@ -83,6 +83,8 @@ class Autopilot:
         self._tau_applied = np.zeros(6)
         self.estimate: Estimate | None = None
         self.n_ticks = 0
+        self.reference: tuple = (None, None)      # (trajectory, desired) of the last tick
+        self.last_output = None
         self.n_bad_command = 0
         self._theta_shape: tuple | None = None
 
@@ -109,6 +111,7 @@ class Autopilot:
         if ref is None:
             ref = desired = self.guidance.trajectory(t)       # the law rejects the bad state
         out = self.ctrl.step(t, eta, nu, desired, self.period)
+        self.reference, self.last_output = (ref, desired), out
         u, applied_model = self.actuation.command(out.tau)
         if not math.isfinite(float(u.sum())):
             self.n_bad_command += 1
@@ -131,6 +134,14 @@ class Autopilot:
         """Zero thrust (safe state)."""
         self._tau_applied = np.zeros(6)
         return self.actuation.zero()
+
+    def idle(self, t: float) -> np.ndarray:
+        """A tick with the thrusters idle (disarmed): the observer still takes the samples."""
+        if self.observer is not None:
+            samples = canonical_order(self._pending) if len(self._pending) > 1 else self._pending
+            self.estimate = self.observer.update(t, samples, self._tau_applied)
+            self._pending = []
+        return self.safe_command()
 
     def counters(self) -> dict[str, int]:
         out = {"ticks": self.n_ticks, "controller_faults": self.ctrl.n_faults,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -37,7 +38,7 @@ from .factory import build_autopilot, launch_pose
 
 class AutopilotProcess:
     def __init__(self, pa: ProcessArgs, sensor_timeout: float, rate: float | None,
-                 phase: float, lockstep_wait: float = 0.5) -> None:
+                 phase: float, lockstep_wait: float = 0.5, mavlink=None) -> None:
         self.pa = pa
         sc = pa.scenario
         self._warm_up()
@@ -48,6 +49,7 @@ class AutopilotProcess:
         self.period = self.ap.period
         self.thrusters = self.ap.actuation.thrusters
         self.tx_errors = 0
+        self.mav_errors = 0
         self.sensor_timeout = sensor_timeout
         self.lockstep_wait = lockstep_wait
         self.lockstep_missing = 0
@@ -60,6 +62,21 @@ class AutopilotProcess:
         self.unexpected_ticks = 0
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
                            horizon=self._horizon)
+        self.bridge = None
+        self._arrival = {k: -math.inf for k in SAMPLE_KINDS}   # wall time of the last sample
+        self._last_fix = math.nan
+        self._loop_summary: dict = {}
+        self._loop_summary_at = 0.0
+        if mavlink is not None:                        # the vehicle waits for a ground station
+            from .mavlink.bridge import MavlinkBridge
+            from .mavlink.vehicle import MavlinkVehicle
+            eta0, _ = launch_pose(sc)
+            self.bridge = MavlinkBridge(self.ap, MavlinkVehicle(mavlink, MavlinkBridge.params()),
+                                        mavlink.origin, eta0[:3])
+            log_event("autopilot", f"MAVLink on udp 127.0.0.1:{self.bridge.mav.port}; controller "
+                      f"{sc.controller.string('type')}, observer {sc.observer.string('type')}")
+            self.bridge.mav.report(f"AUV autopilot: {sc.controller.string('type')} on the "
+                                   f"{sc.observer.string('type')} observer")
         self.tr = open_transport(pa.transport, [*SAMPLE_KINDS, "tick", "control"], self.inbox)
         self.seen = {k: 0 for k in SAMPLE_KINDS}     # newest seq received per sensor topic
         self.safe = False
@@ -97,7 +114,9 @@ class AutopilotProcess:
             if m.kind in self.seen:
                 self.ap.feed([m])
                 self.seen[m.kind] = max(self.seen[m.kind], m.seq)
-                self.last_sensor_wall = time.monotonic()
+                self.last_sensor_wall = self._arrival[m.kind] = time.monotonic()
+                if m.kind == "beacon":
+                    self._last_fix = m.t_meas
                 if self.safe:
                     self.safe = False
                     log_event("autopilot", "sensors back: leaving the safe state")
@@ -152,9 +171,31 @@ class AutopilotProcess:
     def _command(self, t: float, tick: int, safe: bool = False) -> None:
         """One tick; the command sent is what the thrusters can do (saturated; the plant
         saturates before its lag, so this changes nothing physical, and it fits the frames)."""
-        u = self.ap.safe_command() if safe else self.ap.step(t)
+        if self.bridge is None:
+            u = self.ap.safe_command() if safe else self.ap.step(t)
+        else:
+            run = self.bridge.before_step(t) and not safe
+            u = self.ap.step(t) if run else self.ap.idle(t)
         self._last_cmd = ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u))
         self._publish(self._last_cmd)
+        if self.bridge is not None:
+            self._poll_mavlink(t)
+
+    def _poll_mavlink(self, t: float) -> None:
+        from .mavlink.bridge import SensorHealth
+        now = time.monotonic()
+        if now - self._loop_summary_at > 1.0:         # percentiles once a second, not per tick
+            self._loop_summary, self._loop_summary_at = self.stats.summary(), now
+        alive = {k: now - a < self.sensor_timeout for k, a in self._arrival.items()}
+        alive["beacon"] = now - self._arrival["beacon"] < 30.0
+        try:
+            self.bridge.after_step(now, t, self._last_cmd.thrust,
+                                   SensorHealth(alive["ins"], alive["depth"], alive["beacon"],
+                                                self._last_fix), self._loop_summary)
+        except Exception as exc:                      # the link must never stop the loop
+            self.mav_errors += 1
+            if self.mav_errors == 1:
+                log_event("autopilot", f"MAVLink error (counted): {type(exc).__name__}: {exc}")
 
     def run(self) -> None:
         self.handshake(self.pa.ready_timeout)
@@ -226,13 +267,16 @@ class AutopilotProcess:
 
     def finish(self) -> dict:
         self.log.close()
+        if self.bridge is not None:
+            self.bridge.mav.close()
         out = {"loop": self.stats.summary(), "clock": self.pa.clock,
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits,
                "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks,
                "command_resends": self.command_resends, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
-               "last_fault": self.ap.ctrl.last_fault}
+               "last_fault": self.ap.ctrl.last_fault, "mav_errors": self.mav_errors,
+               "mavlink": self.bridge.mav.stats() if self.bridge is not None else None}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))
         return out
 
@@ -252,6 +296,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lockstep-wait", type=float, default=0.5,
                     help="lockstep: s to wait for the samples a tick counts before stepping "
                          "without them (they were lost; default 0.5)")
+    ap.add_argument("--mavlink", default=None, metavar="udpin:127.0.0.1:PORT",
+                    help="serve MAVLink there; the vehicle then starts disarmed and waits for a "
+                         "ground station (mission upload, arm, AUTO)")
+    ap.add_argument("--origin", default="41.1780,-8.5980,0",
+                    help="LAT,LON[,ALT] of the NED origin for MAVLink positions and missions")
+    ap.add_argument("--mavlink-key", type=Path, default=None,
+                    help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
                     help="realtime: tick this long after the sensor instants (default 1 ms)")
     args = ap.parse_args(argv)
@@ -265,8 +316,22 @@ def main(argv: list[str] | None = None) -> int:
         print("autopilot: --rate is for the realtime clock; in lockstep the scenario's "
               "controller.rate sets the ticks", file=sys.stderr)
         return 2
+    mav_cfg = None
+    if args.mavlink:
+        from vehicle.mission import Origin
+
+        from .mavlink.vehicle import MavlinkConfig, load_signing_key
+        try:
+            parts = [float(x) for x in args.origin.split(",")]
+            if len(parts) not in (2, 3) or not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
+                raise ValueError(args.origin)
+            key = load_signing_key(args.mavlink_key) if args.mavlink_key else None
+            mav_cfg = MavlinkConfig(Origin(*parts), url=args.mavlink, signing_key=key)
+        except (ValueError, OSError) as exc:
+            print(f"autopilot: --mavlink/--origin/--mavlink-key: {exc}", file=sys.stderr)
+            return 2
     proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3,
-                            args.lockstep_wait)
+                            args.lockstep_wait, mav_cfg)
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     code = 0
     try:

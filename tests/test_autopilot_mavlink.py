@@ -1,0 +1,110 @@
+"""The real autopilot process served over MAVLink (UDP on loopback) against the real plant
+process over zenoh, driven the way a ground station does: heartbeat, pre-arm refusal, arm,
+modes by ArduSub number, mission upload, AUTO, items reached, station keeping at the end."""
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from tests.test_hil import Stack
+from vehicle.geo import ned_to_geodetic
+from vehicle.mission import Origin
+
+ORIGIN = Origin(41.178, -8.598, 0.0)
+ML = mavutil.mavlink
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait(conn, kind: str, cond=lambda m: True, timeout: float = 10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=kind, blocking=True, timeout=0.2)
+        if m is not None and cond(m):
+            return m
+    raise AssertionError(f"no {kind} matching the condition within {timeout:g} s")
+
+
+def command(conn, cmd: int, *params: float, timeout: float = 5.0) -> int:
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(1, 1, cmd, 0, *p)
+    return wait(conn, "COMMAND_ACK", lambda m: m.command == cmd, timeout).result
+
+
+def upload(conn, pts_ned: list[list[float]], speed: float = 1.0) -> int:
+    items = []
+    for i, (n, e, d) in enumerate(pts_ned):
+        lat, lon, alt = ned_to_geodetic(n, e, d, ORIGIN)
+        items.append((i, ML.MAV_CMD_NAV_WAYPOINT, lat, lon, alt))
+    conn.mav.mission_count_send(1, 1, len(items), 0)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
+                            blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ACK":
+            return m.type
+        seq, cmd, lat, lon, alt = items[m.seq]
+        conn.mav.mission_item_int_send(1, 1, seq, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1,
+                                       0, 2.0, 0, float("nan"), int(round(lat * 1e7)),
+                                       int(round(lon * 1e7)), alt, 0)
+    raise AssertionError("no MISSION_ACK")
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    port = free_udp_port()
+    over = {"duration": 900.0, "reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
+            "observer": {"initial_error": {"position": [0, 0, 0]}}}
+    st = Stack(tmp_path, over, clock="lockstep",
+               extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin",
+                         f"{ORIGIN.lat},{ORIGIN.lon},0"])
+    conn = None
+    try:
+        assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
+        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                          source_component=190, dialect="common")
+        conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        yield st, conn
+    finally:
+        if conn is not None:
+            conn.close()
+        st.close()
+
+
+def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):
+    st, conn = vehicle
+    hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1, 20)
+    assert hb.type == ML.MAV_TYPE_SUBMARINE and hb.autopilot == ML.MAV_AUTOPILOT_GENERIC
+    assert not hb.base_mode & ML.MAV_MODE_FLAG_SAFETY_ARMED
+    wait(conn, "STATUSTEXT", lambda m: "underactuated_pch" in m.text, 10)      # what runs
+    # disarmed: the thrusters are idle while the observer runs
+    att = wait(conn, "ATTITUDE", timeout=5)
+    assert np.isfinite(att.yaw)
+    assert upload(conn, [[20.0, 0.0, 5.0], [20.0, 20.0, 8.0]]) == ML.MAV_MISSION_ACCEPTED
+    assert command(conn, ML.MAV_CMD_DO_SET_MODE, ML.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3) == ML.MAV_RESULT_ACCEPTED
+    wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1 and m.custom_mode == 3, 10)   # AUTO
+    deadline = time.monotonic() + 30
+    while command(conn, ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) != ML.MAV_RESULT_ACCEPTED:
+        assert time.monotonic() < deadline, "arming refused for 30 s"
+        time.sleep(0.5)
+        conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    got = set()
+    deadline = time.monotonic() + 120
+    while got != {0, 1} and time.monotonic() < deadline:
+        conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        m = conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5)
+        if m is not None:
+            got.add(m.seq)
+    assert got == {0, 1}, got
+    pos = wait(conn, "LOCAL_POSITION_NED", timeout=5)
+    assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5   # holding
