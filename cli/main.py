@@ -1,11 +1,14 @@
 """``auv``: the stack's command line.
 
+    auv run TARGET            the whole stack: plant, autopilot and ground station as processes,
+                              the mission uploaded over MAVLink, armed, flown to the end
     auv sim SCENARIO          one scenario in-process (batch): metrics, histories, plots
     auv reproduce             every thesis scenario, the results table
     auv hil SCENARIO          plant and autopilot as separate processes (zenoh or CAN frames,
                               realtime or lockstep clock), same outputs as ``auv sim``
     auv plant SCENARIO        the plant simulator process alone (``python -m plant_sim``)
     auv autopilot SCENARIO    the autopilot process alone (``python -m autopilot``)
+    auv ground                the ground station alone (``python -m ground``)
 
 ``auv SUBCOMMAND --help`` explains each one.
 """
@@ -15,11 +18,13 @@ import sys
 from importlib import import_module
 
 COMMANDS = {
+    "run": ("hil.run", "the whole stack: plant, autopilot, ground station over MAVLink"),
     "sim": ("batch.cli", "run one scenario in-process"),
     "reproduce": ("batch.reproduce", "run every thesis scenario, print the results table"),
     "hil": ("hil.launcher", "plant + autopilot as separate processes over zenoh or CAN"),
     "plant": ("plant_sim.process", "the plant simulator process"),
     "autopilot": ("autopilot.process", "the autopilot process"),
+    "ground": ("ground.cli", "the ground station (MAVLink)"),
 }
 
 

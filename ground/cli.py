@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="follow the mission until it completes, then exit (0), or exit 1 if it "
                         "stops or the timeout runs out")
     p.add_argument("--disarm", action="store_true", help="disarm at the end (after success)")
+    p.add_argument("--arm-wait", type=float, default=60.0, metavar="S",
+                   help="keep trying to arm while the pre-arm checks refuse, up to S s (default 60)")
     p.add_argument("--timeout", type=float, metavar="S",
                    help=f"bound on the whole run, s (default: {DEFAULT_COMPLETE_TIMEOUT:g} with "
                         f"--until-complete, else none: monitor until Ctrl-C)")
@@ -73,6 +75,25 @@ def build_parser() -> argparse.ArgumentParser:
 def _fail_usage(msg: str) -> int:
     print(f"python -m ground: error: {msg}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def arm_until_ready(gs, wait_s: float, interactive: bool) -> None:
+    """Arm; while the vehicle's pre-arm checks refuse (observer still converging, a sensor not
+    yet alive), say why and try again every second, up to ``wait_s``."""
+    from .station import CommandDenied
+    deadline = time.monotonic() + wait_s
+    last = ""
+    while True:
+        try:
+            gs.arm(timeout=3.0)
+            return
+        except CommandDenied as exc:
+            if time.monotonic() + 1.0 > deadline:
+                raise
+            if str(exc) != last:
+                _say(interactive, f"waiting to arm: {exc}")
+                last = str(exc)
+            gs.pump(1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,7 +181,7 @@ def run(args, mission, origin, key) -> int:
                                   f"{mission.path.name}")
             if args.arm:
                 step = "arm"
-                gs.arm(timeout=left(3.0))
+                arm_until_ready(gs, left(args.arm_wait), interactive)
                 _say(interactive, "armed")
             count = len(items)
             if count == 0 and (args.start or args.until_complete):

@@ -1,12 +1,15 @@
 """Mission guidance: waypoint legs for the underactuated laws, and station keeping.
 
 ``MissionGuidance`` follows straight legs between NED waypoints. A reference point (the
-"carrot") moves along the current leg at the leg's speed but never more than ``lead_max``
-ahead of the vehicle's projection on the leg, so a vehicle held back by current or
-saturation is not left behind by its own reference. The desired attitude is the LOS
+"carrot") moves along the current leg at the leg's speed, never behind the vehicle's
+projection on the leg and never more than ``lead_max`` ahead of it, so a vehicle held back by
+current or saturation is not left behind by its own reference, and one ahead of it is not
+turned round. The desired attitude is the LOS
 attitude of eqs 5.1-5.2 towards the carrot (``los.py``, with its look-ahead). A waypoint is
-reached when the carrot is at its end and the vehicle within ``accept_radius``; a loiter
-item then holds there for its time. After the last item the guidance holds station.
+reached when the carrot is at its end and the vehicle is within ``accept_radius`` or has
+passed the plane through the waypoint normal to the leg (so a vehicle that misses the
+circle by a little does not turn back); a loiter item must be reached within the radius and
+then holds there for its time. After the last item the guidance holds station.
 
 ``HoldGuidance`` keeps station at a point without the LOS flip: an underactuated vehicle
 cannot hold a point with LOS aimed at it (the desired yaw swings by 180 deg as it passes).
@@ -69,6 +72,8 @@ class MissionGuidance:
             raise ValueError("a mission needs at least one leg")
         self.legs = legs
         self.los = los
+        self.look_ahead = los.look_ahead
+        self._aim = LineOfSight(0.0, los.min_distance, los.max_pitch)   # eq 5.1-5.2 at a point
         self.accept_radius = float(accept_radius)
         self.lead_max = float(lead_max)
         self.i = 0
@@ -111,10 +116,14 @@ class MissionGuidance:
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         along = float(d @ (eta[:3] - self._p0))                      # vehicle's projection
-        self._s = min(self._s + leg.speed * dt, max(along, 0.0) + self.lead_max, L)
+        # the carrot moves at the leg speed, never behind the vehicle's projection (LOS would
+        # turn it round) and never more than lead_max ahead of it
+        self._s = min(max(self._s + leg.speed * dt, along), max(along, 0.0) + self.lead_max, L)
         at_end = self._s >= L - 1e-9
-        if not (at_end and np.linalg.norm(eta[:3] - leg.target) <= self.accept_radius):
-            return
+        near = np.linalg.norm(eta[:3] - leg.target) <= self.accept_radius
+        passed = along >= L and self._loiter is None and leg.loiter_s <= 0
+        if not (at_end and (near or passed)):       # passed: beyond the plane through the
+            return                                   # waypoint normal to the leg (no loop back)
         if leg.loiter_s > 0:
             if self._loiter_until is None:
                 self._loiter_until = t + leg.loiter_s
@@ -138,6 +147,23 @@ class MissionGuidance:
         if self._loiter is not None:                                 # loitering: keep station
             return self._loiter(t, eta)
         ref = self.trajectory(t)
-        theta_d, psi_d = self.los(eta[:3], ref.eta[:3], ref.eta_dot[:3], eta[5])
+        aim = self._along_path(self.look_ahead)
+        theta_d, psi_d = self._aim(eta[:3], aim, _Z6[:3], eta[5])
         eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)
+
+    def _along_path(self, dist: float) -> np.ndarray:
+        """The point ``dist`` m ahead of the carrot along the remaining legs: the LOS look-ahead
+        follows the path round a corner instead of overshooting it (no heading step at a
+        waypoint)."""
+        p0, i, s = self._p0, self.i, self._s
+        while True:
+            leg = self.legs[i]
+            seg = leg.target - p0
+            L = float(np.linalg.norm(seg))
+            if s + dist <= L or i + 1 >= len(self.legs) or leg.loiter_s > 0:
+                d = seg / L if L > 1e-9 else np.zeros(3)
+                return p0 + d * min(s + dist, L) if i + 1 < len(self.legs) or s + dist <= L \
+                    else leg.target + d * (s + dist - L)
+            dist -= max(L - s, 0.0)
+            p0, i, s = leg.target, i + 1, 0.0
