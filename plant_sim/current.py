@@ -1,7 +1,7 @@
 """Ocean current: the Gauss-Markov bias b of eq 2.16 and an optional constant current velocity."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -52,7 +52,37 @@ class OceanCurrent:
     def b(self) -> np.ndarray:
         return self._gm.b
 
+    def change(self, B=None, b_max=None, velocity_ned=None) -> None:
+        """From now on: Gauss-Markov gains ``B`` (6) and clamps ``b_max`` (6) of eq 2.16 and / or
+        the constant velocity (NED, m/s); None keeps the value in force. The bias keeps its value
+        (it is clamped to a new b_max at the next step); T is unchanged. ``cfg`` follows."""
+        gm = self._gm
+        if B is not None:
+            B = _vec(B, 6, "B")
+            if np.any(B < 0):
+                raise ValueError(f"current B: noise gains must be >= 0, got {B}")
+            gm.B = B
+            gm._h = None                          # GaussMarkov recomputes its step sd from B
+            self._active = bool(np.any(B))
+        if b_max is not None:
+            b_max = _vec(b_max, 6, "b_max")
+            if np.any(b_max < 0):
+                raise ValueError(f"current b_max: clamps must be >= 0, got {b_max}")
+            gm.b_max = None if np.all(np.isinf(b_max)) else b_max
+        if velocity_ned is not None:
+            self.velocity_ned = _vec(velocity_ned, 3, "velocity_ned")
+        self.cfg = replace(self.cfg, B=gm.B.copy(),
+                           b_max=self.cfg.b_max if b_max is None else b_max.copy(),
+                           velocity_ned=self.velocity_ned.copy())
+
     def step(self, h: float) -> np.ndarray:
         if not self._active:
             return self._gm.b
         return self._gm.step(h)
+
+
+def _vec(v, n: int, name: str) -> np.ndarray:
+    a = np.array(v, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"current {name}: expected {n} finite numbers, got {v!r}")
+    return a

@@ -3,6 +3,12 @@
 Pure core: no clock, no I/O. ``step(u)`` advances one step of ``dt`` with the command ``u``
 held (zero-order hold): thruster force commands (N, one per thruster) for
 ``actuator="thrusters"`` or a 6-DOF generalised force for ``actuator="ideal"``.
+
+Thruster failures (``plant_sim.events``): ``thruster_mask`` holds 1 (working) or 0 (failed)
+per thruster; ``step`` multiplies the command by it before the integrator, so a failed thruster
+produces no force whatever it is commanded (with a lag, its force decays with the lag's time
+constant). The plant applies it, not the autopilot. All ones (the default) skips the product:
+the no-failure path is the computation it always was.
 """
 from __future__ import annotations
 
@@ -41,7 +47,27 @@ class Plant:
         self._P = pack_params(model, self.ideal)
         self.current = OceanCurrent(current or CurrentConfig.none(), np.random.default_rng(seed))
         self._n_thr = 0 if self.ideal else thr.n
+        self._mask = np.ones(self._n_thr)
+        self._masked = False                 # any thruster failed (else step skips the product)
         self.reset()
+
+    @property
+    def thruster_mask(self) -> np.ndarray:
+        """Per thruster 1.0 (working) or 0.0 (failed), read-only; assign a new array to change it
+        (kept across ``reset``: a failure is the hardware's, not the state's)."""
+        m = self._mask.view()
+        m.flags.writeable = False
+        return m
+
+    @thruster_mask.setter
+    def thruster_mask(self, mask) -> None:
+        if self.ideal:
+            raise ValueError("the ideal 6-DOF actuator has no thrusters to fail")
+        m = np.array(mask, dtype=float)
+        if m.shape != (self._n_thr,) or not np.all((m == 0.0) | (m == 1.0)):
+            raise ValueError(f"thruster_mask must be {self._n_thr} values of 0 or 1, got {mask!r}")
+        self._mask = m
+        self._masked = not bool(np.all(m == 1.0))
 
     def reset(self, position=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0), nu=(0.0,) * 6,
               t: float = 0.0) -> None:
@@ -61,12 +87,14 @@ class Plant:
             u = np.asarray(u, dtype=float)
         if u.shape != (self.n_u,):
             raise ValueError(f"command must have {self.n_u} elements, got shape {u.shape}")
+        if self._masked:
+            u = u * self._mask                         # failed thrusters give no force
         xn = rk4_step(self.x, self.dt, u, self.current.b, self.current.velocity_ned, self._P)
         if not math.isfinite(xn.sum()):
             raise PlantDiverged(f"plant state became non-finite at t = {self.t + self.dt:.3f} s "
                                 f"(command {u})")
         self.x = xn
-        self._u = u                                    # (rk4_step rejected a non-finite u)
+        self._u = u                 # as applied (masked); rk4_step rejected a non-finite u
         self.current.step(self.dt)
         self._k += 1
         self.t = self._t0 + self._k * self.dt     # no accumulated round-off

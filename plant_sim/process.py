@@ -9,6 +9,11 @@ Clocks (see ../hil/protocol.md for the lockstep contract):
 - realtime: one plant step per ``dt`` of wall time (deadline scheduler, monotonic clock);
 - lockstep: publish the samples of control tick k and Tick(k), wait for command(k), integrate
   the control period, repeat. Deterministic; as fast as the two processes allow.
+
+``--mission FILE`` (a scripted mission, configs/missions/*.yaml): the plant applies the
+mission's plant events (beacon outage, current change, thruster failure, sensor dropout; see
+plant_sim/events.py) after each step, as ``simulate(..., events=...)`` does; each transition is
+logged and listed in plant_stats.json["events"].
 """
 from __future__ import annotations
 
@@ -32,18 +37,29 @@ from hil.log import ChunkedLog
 from sensors.config import build_sensors
 from vehicle.messages import ThrusterCommand
 
+from .events import EventError, EventSchedule
 from .plant import Plant, PlantDiverged
 from .simulate import SensorSuite, control_steps
 
 
+def load_mission_events(path: Path) -> EventSchedule:
+    """The plant's events of a scripted mission (the only place the plant reads the ground
+    package's mission format: at the process edge)."""
+    from ground.missions import load_mission
+    return EventSchedule(load_mission(path).events_for("plant"))
+
+
 class PlantProcess:
-    def __init__(self, pa: ProcessArgs) -> None:
+    def __init__(self, pa: ProcessArgs, events: EventSchedule | None = None) -> None:
         from batch.run import build_plant           # scenario -> Plant (same as the batch run)
         self.pa = pa
         sc = self.sc = pa.scenario
         self.plant: Plant = build_plant(sc)
         self.sensors = build_sensors(sc.sensors, sc.seed)
         self.suite = SensorSuite(self.sensors)
+        self.events = events if events is not None else EventSchedule()
+        for note in self.events.check(self.plant, self.sensors):
+            log_event("plant", note)
         self.every = control_steps(1.0 / sc.control_rate, sc.dt)
         self.n_steps = int(round(sc.duration / sc.dt))
         self._warm_up()
@@ -95,6 +111,11 @@ class PlantProcess:
         self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy(),
                         cmd_t=self.cmd_t)
 
+    def _apply_events(self) -> None:
+        """The scripted events due by now (after a step, before the sensors are polled)."""
+        for tr in self.events.apply(self.plant.t, self.plant, self.sensors):
+            log_event("plant", f"t={tr.t:.3f}: event {tr.kind} {tr.what}")
+
     def _publish_samples(self, wall: float | None = None) -> None:
         for smp in self.suite.poll(self.plant):
             self._publish(smp)
@@ -143,6 +164,7 @@ class PlantProcess:
         self.handshake(pa.ready_timeout)
         self.t0 = self._start()
         log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s")
+        self._apply_events()                 # events at the start time act on the first step
         self._record()
         wall0 = time.perf_counter()
         self.diverged = None
@@ -168,7 +190,10 @@ class PlantProcess:
             "cmd_timeouts": self.cmd_timeouts, "tx_errors": self.tx_errors,
             "tick_resends": self.tick_resends,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
-                            "published": self.published[k]} for k, s in self.sensors.items()},
+                            "published": self.published[k], "burst_dropped": s.n_burst_dropped,
+                            "outage": s.n_outage, "outage_lost": s.n_outage_lost}
+                        for k, s in self.sensors.items()},
+            "events": self.events.records(),
             "rx": self.inbox.counters(),
             "sensor_to_command_ms": {"p50": 1e3 * self.latency.percentile(50),
                                      "p99": 1e3 * self.latency.percentile(99),
@@ -214,6 +239,7 @@ class PlantProcess:
                 self.plant.step(self.u)
                 step += 1
                 self._record()
+                self._apply_events()
                 self._publish_samples()
                 if step % self.pa.truth_every == 0:
                     self._publish(self.plant.state)
@@ -249,6 +275,7 @@ class PlantProcess:
                 self.u = np.zeros(self.plant.n_u)
             self.plant.step(self.u)
             self._record()
+            self._apply_events()
             self._publish_samples(wall=now)
             if (step + 1) % self.pa.truth_every == 0:
                 self._publish(self.plant.state)
@@ -267,16 +294,31 @@ def main(argv: list[str] | None = None) -> int:
                     help="s without a thruster command before thrust is zeroed (realtime) or the "
                          "lockstep run is abandoned (default 0.5; lockstep uses at least 10)")
     ap.add_argument("--truth-every", type=int, default=20, help="publish truth every N plant steps")
+    ap.add_argument("--mission", type=Path, default=None,
+                    help="scripted mission YAML whose plant events (beacon outage, current change, "
+                         "thruster failure, sensor dropout) the plant applies")
     args = ap.parse_args(argv)
     pa = load_for_process(args, "plant")
     if pa is None:
         return 2
+    events = None
+    if args.mission is not None:
+        from ground.missions import MissionFileError
+        try:
+            events = load_mission_events(args.mission)
+        except (MissionFileError, EventError, OSError) as exc:
+            print(f"plant: mission error: {exc}", file=sys.stderr)
+            return 2
     if not args.cmd_timeout > 0 or args.truth_every < 1:
         print("plant: --cmd-timeout must be > 0 and --truth-every >= 1", file=sys.stderr)
         return 2
     pa.cmd_timeout = max(args.cmd_timeout, 10.0) if pa.clock == "lockstep" else args.cmd_timeout
     pa.truth_every = args.truth_every
-    proc = PlantProcess(pa)
+    try:
+        proc = PlantProcess(pa, events)
+    except EventError as exc:
+        print(f"plant: mission error: {exc}", file=sys.stderr)
+        return 2
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     try:
         stats = proc.run()

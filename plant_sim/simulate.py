@@ -13,6 +13,7 @@ import numpy as np
 from sensors.base import PeriodicSensor
 from vehicle.messages import PlantState, SensorSample
 
+from .events import EventSchedule, as_schedule
 from .plant import Plant, PlantDiverged
 
 Command = Union[np.ndarray, Callable[[float, PlantState], np.ndarray]]
@@ -25,9 +26,11 @@ class SimResult:
     quaternion: np.ndarray     # (N, 4)
     euler: np.ndarray          # (N, 3) rad
     nu: np.ndarray             # (N, 6)
-    thrust: np.ndarray         # (N, n_thr) N, actual thruster forces (lagged, saturated)
+    thrust: np.ndarray         # (N, n_thr) N, actual thruster forces (lagged, saturated, zero
+                               #   for a failed thruster)
     tau: np.ndarray            # (N, 6) applied generalised force
-    u: np.ndarray              # (N, n_u) command held during the step that ends at t
+    u: np.ndarray              # (N, n_u) command held during the step that ends at t (as
+                               #   commanded: a failed thruster's command is still in it)
     b: np.ndarray              # (N, 6) current bias
     samples: dict[str, list[SensorSample]] = field(default_factory=dict)
     wall_time_s: float = 0.0
@@ -62,7 +65,8 @@ def control_steps(control_dt: float, dt: float) -> int:
 def simulate(plant: Plant, duration: float, command: Command,
              sensors: dict[str, PeriodicSensor] | None = None, control_dt: float | None = None,
              progress: Callable[[float], None] | None = None,
-             on_samples: Callable[[list[SensorSample]], None] | None = None) -> SimResult:
+             on_samples: Callable[[list[SensorSample]], None] | None = None,
+             events: EventSchedule | list | None = None) -> SimResult:
     """Run the plant for ``duration`` seconds from its current state.
 
     ``command`` is a constant command array or ``f(t, truth) -> u``; it is evaluated every
@@ -70,8 +74,16 @@ def simulate(plant: Plant, duration: float, command: Command,
     Row 0 of the result is the initial state; ``u[k]`` is the command applied on (t[k-1], t[k]].
     ``on_samples`` receives each batch of sensor samples as it becomes available (the
     autopilot's observer reads them there); all samples are also returned in ``samples``.
+    ``events`` (an ``EventSchedule`` or a list of plant events) is applied once before the
+    first step and after every step, before the sensors are polled (the plant process does
+    the same, so a lockstep run with events is this computation); the transitions applied are
+    in the schedule's ``log`` (pass an EventSchedule to read it). None (or no events) is the run without events, bit for bit.
     """
     sensors = sensors or {}
+    events = as_schedule(events)
+    if events is not None:
+        events.check(plant, sensors)
+        events.apply(plant.t, plant, sensors)
     n = int(round(duration / plant.dt))
     if n < 1:
         raise ValueError(f"duration {duration} s is shorter than one plant step ({plant.dt} s)")
@@ -99,6 +111,8 @@ def simulate(plant: Plant, duration: float, command: Command,
             diverged_at, last = plant.t, k
             break
         T[k + 1], X[k + 1], U[k + 1], Bs[k + 1] = plant.t, plant.x, u, plant.current.b
+        if events is not None:
+            events.apply(plant.t, plant, sensors)
         new = suite.poll(plant)
         if new:
             for smp in new:
@@ -122,10 +136,8 @@ def result_from_history(plant: Plant, T: np.ndarray, X: np.ndarray, U: np.ndarra
     thr = plant.model.params.thrusters
     if plant.ideal:
         tau = U.copy()
-    elif thr.time_constant > 0:
+    else:        # the thrust state is the applied force (= saturate(U) without a lag, zero if failed)
         tau = thrust @ thr.B_T.T
-    else:
-        tau = thr.saturate(U) @ thr.B_T.T
     return SimResult(t=T, position=X[:, 0:3], quaternion=quat, euler=euler_from_quaternions(quat),
                      nu=X[:, 7:13], thrust=thrust, tau=tau, u=U, b=Bs, samples=samples or {},
                      wall_time_s=wall, diverged_at=diverged_at)

@@ -4,6 +4,18 @@ A sensor is polled with the plant truth at each plant step. When its next schedu
 measurement time has come it measures (``t_meas`` = the plant time), may drop the sample,
 and queues it until ``t_avail = t_meas + latency``; ``poll`` returns the samples that have
 become available by now. Schedules are t0 + k / rate (no accumulated drift).
+
+Scripted events (``plant_sim.events``) reach a sensor through two hooks:
+- ``outage`` (bool): while set, nothing is measured (counted in ``n_outage``, not in
+  ``n_measured``) and nothing is released: a sample in flight that would arrive during the
+  outage is lost (``n_outage_lost``). The model still draws the sample's random numbers and
+  throws them away, as a dropout does, so its stream after the outage is the one of a run
+  without it.
+- ``extra_dropout`` (probability): while > 0, each measured sample is also lost with this
+  probability, drawn from ``burst_rng``, a Generator of its own (``build_sensors`` seeds it with
+  (seed, 100 + stream)): the draws of the sensor's own stream, and of every other sensor, are
+  the ones of a run without the burst. A burst loss counts in ``n_dropped`` and in
+  ``n_burst_dropped``.
 """
 from __future__ import annotations
 
@@ -33,6 +45,21 @@ class PeriodicSensor:
         self._seq = itertools.count()
         self.n_measured = 0
         self.n_dropped = 0
+        self.outage = False                      # event hooks (see the module docstring)
+        self.extra_dropout = 0.0
+        self.burst_rng: np.random.Generator | None = None
+        self.n_outage = 0
+        self.n_outage_lost = 0
+        self.n_burst_dropped = 0
+
+    def set_extra_dropout(self, p: float) -> None:
+        """Start (p > 0) or end (p = 0) a dropout burst of probability p."""
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{self.kind}: extra dropout must be in [0, 1], got {p}")
+        if p > 0 and self.burst_rng is None:
+            raise ValueError(f"{self.kind}: no burst_rng for a dropout burst (build_sensors "
+                             f"gives each sensor one)")
+        self.extra_dropout = float(p)
 
     @property
     def next_meas(self) -> float:
@@ -49,16 +76,25 @@ class PeriodicSensor:
         if self.next_meas <= t + tol:
             # one measurement per poll, even if a plant step spans several sensor periods
             self._k = int(np.floor((t + tol - self._t0) * self.rate_hz)) + 1
-            self.n_measured += 1
             dropped = self.dropout > 0 and self.rng.random() < self.dropout
             sample = self.measure(truth)   # measured even when dropped: same RNG stream either way
-            if dropped:
-                self.n_dropped += 1
+            burst = self.extra_dropout > 0 and self.burst_rng.random() < self.extra_dropout
+            if self.outage:
+                self.n_outage += 1
             else:
-                heapq.heappush(self._queue, (sample.t_avail, next(self._seq), sample))
+                self.n_measured += 1
+                if dropped or burst:
+                    self.n_dropped += 1
+                    self.n_burst_dropped += not dropped
+                else:
+                    heapq.heappush(self._queue, (sample.t_avail, next(self._seq), sample))
         out = []
         while self._queue and self._queue[0][0] <= t + tol:
-            out.append(heapq.heappop(self._queue)[2])
+            smp = heapq.heappop(self._queue)[2]
+            if self.outage:
+                self.n_outage_lost += 1
+            else:
+                out.append(smp)
         return out
 
     def measure(self, truth: PlantState) -> SensorSample:  # pragma: no cover - abstract

@@ -12,8 +12,10 @@ from .beacon import Beacon
 from .depth import DepthSensor
 from .ins import ChannelNoise, Ins
 
-# fixed stream keys, so adding a sensor never changes another sensor's random numbers
+# fixed stream keys, so adding a sensor never changes another sensor's random numbers;
+# a sensor's dropout bursts (scripted events) draw from stream BURST_STREAM + its key
 _STREAM = {"ins": 1, "depth": 2, "beacon": 3}
+BURST_STREAM = 100
 
 
 def load_sensor_config(path: str | Path) -> Section:
@@ -22,7 +24,8 @@ def load_sensor_config(path: str | Path) -> Section:
 
 
 def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
-    """Sensors keyed by kind; each gets its own Generator seeded by (seed, stream)."""
+    """Sensors keyed by kind; each gets its own Generator seeded by (seed, stream), and one for
+    its dropout bursts seeded by (seed, 100 + stream) (``PeriodicSensor.burst_rng``)."""
     out: dict[str, PeriodicSensor] = {}
     for kind in cfg.data:
         if kind not in _STREAM:
@@ -53,6 +56,7 @@ def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
                 outlier_sigma=s.number("outlier_sigma", "m", nonneg=True),
                 noise_sigma=s.number("noise_sigma", "m", nonneg=True),
                 noise_per_meter=s.number("noise_per_meter", "m/m", nonneg=True))
+        out[kind].burst_rng = np.random.default_rng([seed, BURST_STREAM + stream])
     return out
 
 
