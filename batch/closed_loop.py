@@ -34,7 +34,9 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(sc: Scenario, progress: Callable[[float], None] | None = None,
-                    duration: float | None = None) -> ClosedLoopResult:
+                    duration: float | None = None, events=None) -> ClosedLoopResult:
+    """``events``: a plant event schedule (``plant_sim.events``), e.g. a mission's
+    ``events_for("plant")``, applied in-process as the plant process applies them."""
     plant = build_plant(sc)
     log = MemoryLog()
     ap = build_autopilot(sc, log)
@@ -45,7 +47,8 @@ def run_closed_loop(sc: Scenario, progress: Callable[[float], None] | None = Non
         return ap.step(t, (truth.eta, truth.nu) if truth_feedback else None)
 
     sim = simulate(plant, sc.duration if duration is None else duration, command, sensors,
-                   control_dt=1.0 / sc.control_rate, progress=progress, on_samples=ap.feed)
+                   control_dt=1.0 / sc.control_rate, progress=progress, on_samples=ap.feed,
+                   events=events)
     c = ap.counters()
     return ClosedLoopResult(sim=sim, log=log.arrays(), faults=ap.ctrl.n_faults,
                             last_fault=ap.ctrl.last_fault,
