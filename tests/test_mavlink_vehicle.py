@@ -633,6 +633,7 @@ def test_failsafe_sensor_loss(make):
 def test_failsafe_beacon_outage_poshold_and_continue(make):
     v, fake, g, _ = make()
     g.set_param("FS_BCN_TIMEOUT", 1.0)
+    g.set_param("FS_BCN_ACT", 1)                   # POSHOLD (the default is continue)
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 4) == mav.MAV_RESULT_ACCEPTED
     arm(g)
     fake.state.last_beacon_fix = time.monotonic() - fake.t0

@@ -48,7 +48,7 @@ from pymavlink.dialects.v20 import common as mav
 from vehicle.mission import MissionItem, Origin
 
 from . import mission_protocol as mp
-from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_POSHOLD, FS_SURFACE,
+from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_CONTINUE, FS_POSHOLD, FS_SURFACE,
                         MODE_NAMES, MODES, GuidedTarget, ParamSpec, ParamTable, VehicleCommands,
                         VehicleState)
 
@@ -107,7 +107,7 @@ def failsafe_params() -> list[ParamSpec]:
         ParamSpec("FS_GCS_ACT", FS_SURFACE, 0, 2, "0 continue, 1 POSHOLD, 2 SURFACE"),
         ParamSpec("FS_SENS_ACT", FS_SURFACE, 0, 2, "INS or depth sensor lost"),
         ParamSpec("FS_BCN_TIMEOUT", 30.0, 1.0, 3600.0, "s without a beacon fix (armed)"),
-        ParamSpec("FS_BCN_ACT", FS_POSHOLD, 0, 2, "beacon outage"),
+        ParamSpec("FS_BCN_ACT", FS_CONTINUE, 0, 2, "beacon outage (default: continue on dead reckoning, reported)"),
     ]
 
 
