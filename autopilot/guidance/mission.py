@@ -67,13 +67,14 @@ class HoldGuidance:
 
 class MissionGuidance:
     def __init__(self, legs: list[Leg], start: np.ndarray, los: LineOfSight,
-                 accept_radius: float = 2.0, lead_max: float = 6.0) -> None:
+                 accept_radius: float = 2.0, lead_max: float = 6.0,
+                 max_pitch: float = math.radians(30.0)) -> None:
         if not legs:
             raise ValueError("a mission needs at least one leg")
         self.legs = legs
         self.los = los
         self.look_ahead = los.look_ahead
-        self._aim = LineOfSight(0.0, los.min_distance, los.max_pitch)   # eq 5.1-5.2 at a point
+        self._aim = LineOfSight(0.0, los.min_distance, min(los.max_pitch, max_pitch))   # eq 5.1-5.2
         self.accept_radius = float(accept_radius)
         self.lead_max = float(lead_max)
         self.i = 0
