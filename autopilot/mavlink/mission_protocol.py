@@ -24,6 +24,7 @@ from vehicle import mission as mi
 from vehicle.mission import MissionItem
 
 NAV_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME)
+LEG_COMMANDS = (*NAV_COMMANDS, mi.NAV_RETURN_TO_LAUNCH)     # the items the vehicle travels
 POSITION_FRAMES = (mi.FRAME_GLOBAL, mi.FRAME_GLOBAL_RELATIVE_ALT, mi.FRAME_GLOBAL_INT,
                    mi.FRAME_GLOBAL_RELATIVE_ALT_INT)
 
@@ -73,6 +74,18 @@ def check_item(item: MissionItem, lim: MissionLimits) -> int:
         if not (v == -1.0 or (math.isfinite(v) and 0.0 < v <= lim.max_speed)):
             return mav.MAV_MISSION_INVALID_PARAM2
     return mav.MAV_MISSION_ACCEPTED
+
+
+def done_through(items, seq: int) -> int:
+    """The last item done once item ``seq`` is reached: the DO_* items after it, up to the next
+    item that travels, take no time (``seq`` itself if none follow; -1 stays -1). MAVSDK counts
+    a mission finished only when the last item, often its DO_CHANGE_SPEED, is reached."""
+    if seq < 0:
+        return seq
+    j = seq + 1
+    while j < len(items) and items[j].command not in LEG_COMMANDS:
+        j += 1
+    return j - 1
 
 
 def item_from_int(m) -> MissionItem:

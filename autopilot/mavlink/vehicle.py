@@ -302,7 +302,7 @@ class MavlinkVehicle:
         if self._dest is not None:
             targets = (self._dest,)
         else:
-            targets = (*self._clients, *self._peers)
+            targets = dict.fromkeys((*self._clients, *self._peers))   # each address once
         for addr in targets:
             try:
                 self.sock.sendto(buf, addr)
@@ -713,8 +713,10 @@ class MavlinkVehicle:
         if s is None or s.reached_seq == self._reached:
             return
         self._reached = s.reached_seq
-        if s.reached_seq >= 0:
-            self._send(mav.MAVLink_mission_item_reached_message(s.reached_seq))
+        if s.reached_seq >= 0:                               # and the DO_* items after it
+            last = mp.done_through(self.commands.mission, s.reached_seq)
+            for seq in range(s.reached_seq, last + 1):
+                self._send(mav.MAVLink_mission_item_reached_message(seq))
 
     # ---- parameters -------------------------------------------------------------------------
     def _param_value(self, name: str) -> mav.MAVLink_message:
@@ -866,7 +868,8 @@ class MavlinkVehicle:
         auto = c.mode == MODES["AUTO"]
         if n == 0:
             ms = mav.MISSION_STATE_NO_MISSION
-        elif self._mission_started and s is not None and s.reached_seq >= n - 1:
+        elif self._mission_started and s is not None and \
+                mp.done_through(c.mission, s.reached_seq) >= n - 1:
             ms = mav.MISSION_STATE_COMPLETE
         elif auto and c.armed:
             ms = mav.MISSION_STATE_ACTIVE
