@@ -301,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
                          "ground station (mission upload, arm, AUTO)")
     ap.add_argument("--origin", default="41.1780,-8.5980,0",
                     help="LAT,LON[,ALT] of the NED origin for MAVLink positions and missions")
+    ap.add_argument("--mavlink-peer", action="append", default=[], metavar="127.0.0.1:PORT",
+                    help="also send telemetry there (a ground station that listens, e.g. "
+                         "mavproxy.py --master=udpin:127.0.0.1:PORT); repeatable")
     ap.add_argument("--mavlink-key", type=Path, default=None,
                     help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
@@ -326,7 +329,10 @@ def main(argv: list[str] | None = None) -> int:
             if len(parts) not in (2, 3) or not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
                 raise ValueError(args.origin)
             key = load_signing_key(args.mavlink_key) if args.mavlink_key else None
-            mav_cfg = MavlinkConfig(Origin(*parts), url=args.mavlink, signing_key=key)
+            peers = tuple((h, int(p)) for h, _, p in (x.rpartition(":") for x in args.mavlink_peer))
+            if any(h not in ("127.0.0.1", "::1") for h, _ in peers):
+                raise ValueError("--mavlink-peer must be on loopback (127.0.0.1:PORT)")
+            mav_cfg = MavlinkConfig(Origin(*parts), url=args.mavlink, signing_key=key, peers=peers)
         except (ValueError, OSError) as exc:
             print(f"autopilot: --mavlink/--origin/--mavlink-key: {exc}", file=sys.stderr)
             return 2

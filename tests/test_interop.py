@@ -155,7 +155,7 @@ def test_mavsdk_flies_a_mission_on_the_autopilot_process(autopilot):
     assert len(track) > 20, len(track)
     for want in points:
         closest = np.linalg.norm(track - geodetic_to_ned(*want, ORIGIN), axis=1).min()
-        assert closest < 3.0, (want, closest)
+        assert closest < 5.0, (want, closest)   # 2 m radius, or passed the normal plane (guidance)
 
 
 # ---- MAVProxy -------------------------------------------------------------------------------

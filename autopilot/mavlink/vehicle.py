@@ -258,6 +258,7 @@ class MavlinkVehicle:
             mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._cmd_rtl,
             mav.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_request_version,
+            mav.MAV_CMD_GET_HOME_POSITION: self._cmd_get_home,        # MAVProxy asks each second
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
             mav.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
             mav.MAV_CMD_DO_SET_MISSION_CURRENT: self._cmd_set_current,
@@ -568,6 +569,10 @@ class MavlinkVehicle:
         if not msgs:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []        # no state yet
         return mav.MAV_RESULT_ACCEPTED, msgs
+
+    def _cmd_get_home(self, p, addr):
+        """MAV_CMD_GET_HOME_POSITION (deprecated): as REQUEST_MESSAGE(HOME_POSITION)."""
+        return self._cmd_request_message([float(mav.MAVLINK_MSG_ID_HOME_POSITION)] + list(p[1:]), addr)
 
     def _cmd_set_interval(self, p, addr):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
