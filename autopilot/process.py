@@ -28,7 +28,7 @@ from bus.inbox import Inbox
 from bus.transport import open_transport
 from bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control
 from hil.clock import DeadlineScheduler, LoopStats
-from hil.common import ProcessArgs, add_process_args, load_for_process, log_event
+from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
 from hil.log import ChunkedLog
 from vehicle.messages import InsSample, ThrusterCommand
 
@@ -48,7 +48,6 @@ class AutopilotProcess:
             self.ap.period = 1.0 / rate
         self.period = self.ap.period
         self.thrusters = self.ap.actuation.thrusters
-        self.tx_errors = 0
         self.mav_errors = 0
         self.sensor_timeout = sensor_timeout
         self.lockstep_wait = lockstep_wait
@@ -78,6 +77,7 @@ class AutopilotProcess:
             self.bridge.mav.report(f"AUV autopilot: {sc.controller.string('type')} on the "
                                    f"{sc.observer.string('type')} observer")
         self.tr = open_transport(pa.transport, [*SAMPLE_KINDS, "tick", "control"], self.inbox)
+        self._publish = GuardedSender(self.tr, "autopilot")
         self.seen = {k: 0 for k in SAMPLE_KINDS}     # newest seq received per sensor topic
         self.safe = False
         self.safe_events = 0
@@ -158,15 +158,6 @@ class AutopilotProcess:
                       f"t={t:.2f}: zero thrust")
             self._publish(Control(t=t, event=SAFE, role=AUTOPILOT, pid=os.getpid()))
         return self.safe
-
-    def _publish(self, msg) -> None:
-        """Send; a transport error is counted and reported once, never raised into the loop."""
-        try:
-            self.tr.publish(msg)
-        except Exception as exc:
-            self.tx_errors += 1
-            if self.tx_errors == 1:
-                log_event("autopilot", f"send error (counted): {type(exc).__name__}: {exc}")
 
     def _command(self, t: float, tick: int, safe: bool = False) -> None:
         """One tick; the command sent is what the thrusters can do (saturated; the plant
@@ -273,7 +264,7 @@ class AutopilotProcess:
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits,
                "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks,
-               "command_resends": self.command_resends, "tx_errors": self.tx_errors, "counters": self.ap.counters(),
+               "command_resends": self.command_resends, "tx_errors": self._publish.errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault, "mav_errors": self.mav_errors,
                "mavlink": self.bridge.mav.stats() if self.bridge is not None else None}

@@ -95,3 +95,21 @@ def check_hil_scenario(sc) -> None:
 
 def log_event(role: str, text: str) -> None:
     print(f"[{role} {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+
+
+class GuardedSender:
+    """Publish on a transport from a vehicle loop: a send error is counted and reported once,
+    never raised into the loop (a dead CAN server or zenoh peer must not stop the vehicle)."""
+
+    def __init__(self, transport, role: str) -> None:
+        self.transport = transport
+        self.role = role
+        self.errors = 0
+
+    def __call__(self, msg) -> None:
+        try:
+            self.transport.publish(msg)
+        except Exception as exc:
+            self.errors += 1
+            if self.errors == 1:
+                log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")

@@ -89,7 +89,9 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
     kids = Children()
     rcs: dict[str, int | None] = {}
     server = None
-    prev = signal.signal(signal.SIGTERM, _raise_interrupt)    # SIGTERM also stops the children
+    # Ctrl-C and SIGTERM stop the children; SIGINT is set explicitly because a process
+    # started from a non-interactive shell in the background inherits it ignored
+    prev = {s: signal.signal(s, _raise_interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         if transport == "can":
             url = f"ws://127.0.0.1:{can_port}/" if can_port else None
@@ -126,7 +128,8 @@ def launch(scenario: Path, out: Path, transport: str = "zenoh", clock: str = "lo
         kids.stop_all()
         if server is not None:
             rcs["can_server"] = server.stop()
-        signal.signal(signal.SIGTERM, prev)
+        for sig, h in prev.items():
+            signal.signal(sig, h)
         for n, p in kids.procs.items():
             rcs[n] = p.returncode
     return rcs

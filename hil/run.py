@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
               "--overrides", json.dumps(over)]
     kids = Children()
     server = None
-    prev = signal.signal(signal.SIGTERM, _raise_interrupt)
+    prev = {s: signal.signal(s, _raise_interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     rc_ground = None
     t0 = time.perf_counter()
     con.print(f"[bold]{name}[/bold]: plant + autopilot ({sc.controller.string('type')}, "
@@ -176,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         kids.stop_all()
         if server is not None:
             server.stop()
-        signal.signal(signal.SIGTERM, prev)
+        for sig, h in prev.items():
+            signal.signal(sig, h)
     wall = time.perf_counter() - t0
     tail = (out / "ground.log").read_text().strip().splitlines()[-3:] if (out / "ground.log").exists() else []
     for line in tail:

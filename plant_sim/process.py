@@ -32,7 +32,7 @@ from bus.inbox import Inbox
 from bus.transport import open_transport
 from bus.wire import AUTOPILOT, END, PLANT, READY, START, Codec, Control, Tick
 from hil.clock import DeadlineScheduler, Histogram
-from hil.common import ProcessArgs, add_process_args, load_for_process, log_event
+from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
 from hil.log import ChunkedLog
 from sensors.config import build_sensors
 from vehicle.messages import ThrusterCommand
@@ -66,6 +66,7 @@ class PlantProcess:
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
                            horizon=self._horizon)
         self.tr = open_transport(pa.transport, ["thrusters", "control"], self.inbox)
+        self._publish = GuardedSender(self.tr, "plant")
         self.log = ChunkedLog(pa.out, "plant", chunk_rows=pa.chunk_rows)
         self.u = np.zeros(self.plant.n_u)
         self.cmd_t = float("nan")                     # time of the command held (its tick's t)
@@ -75,7 +76,6 @@ class PlantProcess:
         self.stale_commands = 0
         self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
         self.latency = Histogram()
-        self.tx_errors = 0
         self.tick_resends = 0
         self.t0: float | None = None
         self.sched_stats: dict = {}
@@ -96,15 +96,6 @@ class PlantProcess:
         p = build_plant(self.sc)
         p.step(np.zeros(p.n_u))
         _ = p.state
-
-    def _publish(self, msg) -> None:
-        """Send; a transport error is counted and reported once, never raised into the loop."""
-        try:
-            self.tr.publish(msg)
-        except Exception as exc:
-            self.tx_errors += 1
-            if self.tx_errors == 1:
-                log_event("plant", f"send error (counted): {type(exc).__name__}: {exc}")
 
     def _record(self) -> None:
         p = self.plant
@@ -187,7 +178,7 @@ class PlantProcess:
             "sim_time_s": self.plant.t, "wall_time_s": wall,
             "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
-            "cmd_timeouts": self.cmd_timeouts, "tx_errors": self.tx_errors,
+            "cmd_timeouts": self.cmd_timeouts, "tx_errors": self._publish.errors,
             "tick_resends": self.tick_resends,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k], "burst_dropped": s.n_burst_dropped,
