@@ -9,6 +9,14 @@ it with the live view (or progress lines with ``--quiet`` or without a terminal)
 completes, the timeout runs out or Ctrl-C; then write the tlog, the plots and
 ``summary.json`` into ``--out``, whatever happened.
 
+Ground events: a ``.yaml`` mission's ``gcs_link_loss`` events (``events_for("ground")``) are
+applied while following: from ``t`` to ``until`` the station is muted (``GroundStation.mute``:
+nothing sent, nothing heard), a line is printed at each transition and each one is recorded in
+``summary.json`` under ``"events"``. The window is in mission (simulation) time: the vehicle's
+NAMED_VALUE_FLOAT ``t_sim`` if it sends one (``GroundStation.sim_time``), else wall time since
+MISSION_START was sent (``clock`` in each record says which was used). A window that ended
+before following began is recorded as ``missed``.
+
 Exit status: 0 success; 1 the mission (or a step before it: connect, upload, arm, start)
 failed or timed out; 2 bad arguments or a bad mission file (one line naming the file, line and
 field), with nothing sent.
@@ -17,9 +25,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 DEFAULT_URL = "udpout:127.0.0.1:14555"
@@ -96,6 +106,60 @@ def arm_until_ready(gs, wait_s: float, interactive: bool) -> None:
             gs.pump(1.0)
 
 
+class GroundEvents:
+    """Applies ``gcs_link_loss`` events to ``gs``: call ``tick()`` often (``follow``'s
+    on_tick). ``records`` is what goes into summary.json."""
+
+    def __init__(self, gs, events, t_start: float, say: Callable[[str], None]) -> None:
+        self.gs, self.t_start, self.say = gs, t_start, say
+        self.events = sorted((e for e in events if e.kind == "gcs_link_loss"),
+                             key=lambda e: e.t)
+        self.state = ["pending"] * len(self.events)
+        self.records: list[dict] = []
+
+    def clock(self) -> tuple[float, str]:
+        """(mission time s, which clock gave it)."""
+        t = self.gs.sim_time()
+        if t is not None:
+            return t, "t_sim"
+        return time.monotonic() - self.t_start, "wall since MISSION_START"
+
+    def _record(self, ev, edge: str, t: float, clock: str) -> None:
+        self.records.append({"kind": ev.kind, "edge": edge, "t": ev.t,
+                             "until": ev.end if math.isfinite(ev.end) else None,
+                             "at": round(t, 3), "clock": clock,
+                             "wall_s": round(time.monotonic() - self.t_start, 3)})
+        words = {"start": "link down (muted)", "end": "link up (unmuted)",
+                 "missed": "window already over: not applied"}[edge]
+        self.say(f"{ev.kind} [{ev.t:g}, {ev.end:g}) s: {words} at mission time {t:.2f} s "
+                 f"({clock})")
+
+    def tick(self, _progress=None) -> None:
+        t, clock = self.clock()
+        for i, ev in enumerate(self.events):           # ends first: windows do not overlap
+            if self.state[i] == "active" and t >= ev.end:
+                self.gs.unmute()
+                self.state[i] = "done"
+                self._record(ev, "end", t, clock)
+        for i, ev in enumerate(self.events):
+            if self.state[i] == "pending" and t >= ev.t:
+                if t >= ev.end:
+                    self.state[i] = "done"
+                    self._record(ev, "missed", t, clock)
+                else:
+                    self.gs.mute()
+                    self.state[i] = "active"
+                    self._record(ev, "start", t, clock)
+
+
+def ground_events(mission) -> list:
+    """The ground events of a scripted (.yaml) mission file; [] for the other formats."""
+    if mission is None or mission.path.suffix.lower() not in (".yaml", ".yml"):
+        return []
+    from ground.missions import load_mission
+    return load_mission(mission.path).events_for("ground")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -163,7 +227,11 @@ def run(args, mission, origin, key) -> int:
         view = (display.LiveView(gs) if interactive
                 else display.ProgressLines(gs, args.progress_period))
         with view:
+            events = None
+
             def tick(progress=None) -> None:
+                if events is not None:
+                    events.tick(progress)
                 view.update(progress)
 
             step = "connect"
@@ -195,6 +263,11 @@ def run(args, mission, origin, key) -> int:
                 gs.start_mission(timeout=left(3.0))
                 _say(interactive, "mission started")
             step = "follow"
+            evs = ground_events(mission)
+            if evs:
+                events = GroundEvents(gs, evs, t_start, lambda s: _say(interactive, s))
+                summary["events"] = events.records
+                events.tick()
             if args.until_complete:
                 p = gs.follow(count, until_complete=True, timeout=left(), on_tick=tick,
                               t_start=t_start)

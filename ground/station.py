@@ -30,6 +30,17 @@ MANUAL)").
   followed by the MAVLink frame, the format of MAVProxy's tlogs that ``mavutil``'s
   ``mavlogfile`` (MAVExplorer, mavlogdump) reads. pymavlink's own ``setup_logfile`` is not used:
   ``mavudp.recv_msg`` never writes to it, and it does not log what is sent.
+- Link loss (a scripted mission's ``gcs_link_loss``): ``mute()`` makes the station behave as if
+  the link were down until ``unmute()``: every send path (the HEARTBEAT, ``send`` and so every
+  command, parameter and mission message) sends nothing (``suppressed`` counts them), and what
+  arrives is drained but ignored (``ignored`` counts it): no cache, listener or tlog update.
+  ``follow`` does not call a muted link lost, and after ``unmute`` gives the vehicle
+  ``link_timeout`` s to be heard again. The one thing read from a drained message is the
+  vehicle's simulation clock (``sim_time``): the harness's clock, not telemetry.
+- Mission (simulation) time: ``sim_time()`` is the vehicle's ``VehicleState.t`` if it sends a
+  NAMED_VALUE_FLOAT ``t_sim`` (extrapolated at wall rate since the latest one), else None.
+  No standard message the vehicle sends carries it: every ``time_boot_ms`` is wall time since
+  the vehicle's boot.
 - Signing: with ``key`` (32 bytes, ``autopilot.mavlink.load_signing_key``'s file format) every
   message sent is signed (pymavlink's ``setup_signing``) and unsigned or badly signed messages
   from the vehicle are dropped.
@@ -218,6 +229,12 @@ class GroundStation:
         self.listeners: list[Callable[[object], None]] = []
         self.unsigned_seen = 0                            # vehicle messages without signature
         self._next_hb = 0.0
+        self._muted = False
+        self.muted_at: float | None = None                # monotonic, of the latest mute()
+        self.unmuted_at: float | None = None              # monotonic, of the latest unmute()
+        self.suppressed = 0                               # sends dropped while muted
+        self.ignored = 0                                  # messages ignored while muted
+        self._sim_clock: tuple[float, float] | None = None   # (t_sim, monotonic received)
         self._chunks: dict[int, list[bytes]] = {}
         self._closed = False
 
@@ -256,7 +273,38 @@ class GroundStation:
         return ""
 
     # ---- receiving ----------------------------------------------------------------------------
+    # ---- link loss --------------------------------------------------------------------------
+    @property
+    def muted(self) -> bool:
+        """True between ``mute()`` and ``unmute()``: the link behaves as if it were down."""
+        return self._muted
+
+    def mute(self) -> None:
+        """From now on send nothing and ignore what arrives (see the module docstring)."""
+        if not self._muted:
+            self._muted = True
+            self.muted_at = time.monotonic()
+
+    def unmute(self) -> None:
+        """The link is back: the next ``pump`` sends a HEARTBEAT at once."""
+        if self._muted:
+            self._muted = False
+            self.unmuted_at = time.monotonic()
+            self._next_hb = 0.0
+
+    def sim_time(self) -> float | None:
+        """The vehicle's simulation time (s) from its NAMED_VALUE_FLOAT ``t_sim``, advanced at
+        wall rate since it arrived; None if the vehicle never sent one."""
+        if self._sim_clock is None:
+            return None
+        t, at = self._sim_clock
+        return t + (time.monotonic() - at)
+
     def heartbeat(self) -> None:
+        if self._muted:
+            self.suppressed += 1
+            self._next_hb = time.monotonic() + self.heartbeat_period
+            return
         self.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                 mav.MAV_STATE_ACTIVE)
         self._next_hb = time.monotonic() + self.heartbeat_period
@@ -301,6 +349,11 @@ class GroundStation:
             self.counts["other_system"] += 1
             return
         now = time.monotonic()
+        if kind == "NAMED_VALUE_FLOAT" and msg.name == "t_sim":
+            self._sim_clock = (float(msg.value), now)
+        if self._muted:
+            self.ignored += 1                      # drained, not seen
+            return
         if self.tlog is not None:
             self.tlog.write(msg)
         if not msg.get_signed():
@@ -431,6 +484,10 @@ class GroundStation:
         return self.target
 
     def send(self, msg) -> None:
+        """Every message but the HEARTBEAT goes out here (nothing while muted)."""
+        if self._muted:
+            self.suppressed += 1
+            return
         self.mav.send(msg)
 
     def command(self, cmd: int, *params: float, what: str | None = None,
@@ -640,7 +697,9 @@ class GroundStation:
         ACTIVE since the start (an old COMPLETE cannot end a new mission). Raises MissionFailed
         if the vehicle disarms, leaves AUTO or stops sending HEARTBEATs first, and WaitTimeout
         if ``until_complete`` and it is not complete within ``timeout`` s. Without
-        ``until_complete`` it follows for ``timeout`` s and returns."""
+        ``until_complete`` it follows for ``timeout`` s and returns. While ``muted`` none of
+        these checks run (nothing is heard); after ``unmute`` the HEARTBEAT's age counts from
+        the unmute at the latest."""
         p = Progress(count=count, t_start=time.monotonic() if t_start is None else t_start)
         seen_active = False
         deadline = time.monotonic() + timeout
@@ -678,11 +737,14 @@ class GroundStation:
                         f"mission complete (item {count - 1} reached) not reached within "
                         f"{timeout:g} s (last item reached: {last}, current item: {p.current}, "
                         f"mode {self.mode}, {'armed' if self.armed else 'disarmed'})")
-                hb_age = now - self.received_at.get("HEARTBEAT", now)
-                if hb_age > link_timeout:
+                heard = max(self.received_at.get("HEARTBEAT", now), self.unmuted_at or 0.0)
+                hb_age = now - heard
+                if self._muted:
+                    pass                           # the link is down on purpose: no verdict
+                elif hb_age > link_timeout:
                     raise MissionFailed(f"link lost: no HEARTBEAT for {hb_age:.1f} s "
                                         f"(last item reached: {p.reached[-1] if p.reached else 'none'})")
-                if not p.complete:
+                if not p.complete and not self._muted:
                     why = None
                     if not self.armed:
                         why = "the vehicle disarmed"
