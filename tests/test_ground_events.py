@@ -5,7 +5,7 @@ thread are copied from tests/test_ground.py), with a UDP relay in between that t
 every datagram the ground station sends.
 
 Expected values come from outside the code under test: the failsafe action from the
-vehicle's FS_GCS_ACT default (SURFACE), the window from the mission file as written.
+vehicle's FS_GCS_ACT set to SURFACE, the window from the mission file as written.
 """
 from __future__ import annotations
 
@@ -81,6 +81,7 @@ class Sim:
             origin=ORIGIN, url="udpin:127.0.0.1:0",
             stream_rates={"HEARTBEAT": 5.0, "MISSION_CURRENT": 5.0}))
         assert self.v.params.set("FS_GCS_TIMEOUT", 1.0) is not False
+        assert self.v.params.set("FS_GCS_ACT", 2.0) is not False      # SURFACE (default: continue)
         self.fake = FakeAuv(self.v, speed)
         self.stop = threading.Event()
         self.error: BaseException | None = None
@@ -198,7 +199,7 @@ def test_muted_station_sends_nothing_hears_nothing_and_vehicle_fails_safe(sim, r
             gs.command(mav.MAV_CMD_DO_SET_MODE, 1.0, 2.0, timeout=0.3, tries=2)
         pump_for(gs, 1.9)
         t_unmute = time.monotonic()
-        # the vehicle's GCS failsafe fired (FS_GCS_ACT default: SURFACE) within the window
+        # the vehicle's GCS failsafe fired (FS_GCS_ACT = SURFACE) within the window
         assert sim.v.commands.mode == MODES["SURFACE"]
         assert "gcs" in sim.v.commands.failsafes
         # nothing at all left the ground station, and nothing was taken in

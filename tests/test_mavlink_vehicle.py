@@ -603,6 +603,7 @@ def arm(g: Gcs) -> None:
 def test_failsafe_gcs_link_loss_surfaces(make):
     v, fake, g, _ = make()
     g.set_param("FS_GCS_TIMEOUT", 1.0)
+    g.set_param("FS_GCS_ACT", 2)                   # SURFACE (the default is continue)
     assert g.command(mav.MAV_CMD_DO_SET_MODE, 1, 4) == mav.MAV_RESULT_ACCEPTED
     arm(g)
     g.heartbeats = False

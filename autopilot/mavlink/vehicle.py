@@ -104,7 +104,8 @@ def failsafe_params() -> list[ParamSpec]:
     """The vehicle side's own parameters (added to the table it is given)."""
     return [
         ParamSpec("FS_GCS_TIMEOUT", 5.0, 0.5, 120.0, "s without a GCS HEARTBEAT (armed)"),
-        ParamSpec("FS_GCS_ACT", FS_SURFACE, 0, 2, "0 continue, 1 POSHOLD, 2 SURFACE"),
+        ParamSpec("FS_GCS_ACT", FS_CONTINUE, 0, 2,
+                  "0 continue (default: an AUV flies its mission without a link), 1 POSHOLD, 2 SURFACE"),
         ParamSpec("FS_SENS_ACT", FS_SURFACE, 0, 2, "INS or depth sensor lost"),
         ParamSpec("FS_BCN_TIMEOUT", 30.0, 1.0, 3600.0, "s without a beacon fix (armed)"),
         ParamSpec("FS_BCN_ACT", FS_CONTINUE, 0, 2, "beacon outage (default: continue on dead reckoning, reported)"),
@@ -912,7 +913,8 @@ class MavlinkVehicle:
                                                  nu[5])]
         if name == "NAMED_VALUE_FLOAT":
             vals = [("H_s", s.H_s), ("loop_hz", s.loop_hz), ("late_p99", s.late_p99_ms),
-                    ("overruns", float(s.overruns))]
+                    ("overruns", float(s.overruns)),
+                    ("t_sim", float(s.t))]          # the run's clock (scripted ground events)
             if s.theta_hat is not None:
                 vals += [(f"theta{i}", float(v)) for i, v in
                          enumerate(np.ravel(s.theta_hat)[:16])]
