@@ -286,6 +286,7 @@ def test_param_get_set_and_range(g):
 def test_failsafe_gcs_link_loss_surfaces(g):
     try:
         assert g.set_param("FS_GCS_TIMEOUT", 1.0).param_value == 1.0
+        assert g.set_param("FS_GCS_ACT", 2.0).param_value == 2.0      # SURFACE (default: continue)
         assert g.command(SET_MODE, CUSTOM, BY_NAME["POSHOLD"]) == mav.MAV_RESULT_ACCEPTED
         g.wait_heartbeat(lambda m: m.custom_mode == BY_NAME["POSHOLD"], what="in POSHOLD")
         arm_when_ready(g)
@@ -306,6 +307,7 @@ def test_failsafe_gcs_link_loss_surfaces(g):
         g.heartbeat()
         disarm(g)
         g.set_param("FS_GCS_TIMEOUT", 5.0)
+        g.set_param("FS_GCS_ACT", 0.0)
         g.command(SET_MODE, CUSTOM, BY_NAME["MANUAL"])
 
 
