@@ -108,3 +108,29 @@ def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):
     assert got == {0, 1}, got
     pos = wait(conn, "LOCAL_POSITION_NED", timeout=5)
     assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5   # holding
+
+
+def test_ground_station_parameters_reach_the_law_and_the_observer_at_the_next_tick():
+    """PARAM_SET of UPCH_Q_POS / FUSE_GATE changes the running law (eq 5.13) and the fused
+    observer's gate when the bridge applies the changes (before the tick)."""
+    import numpy as np
+
+    from autopilot.core import MemoryLog
+    from autopilot.factory import build_autopilot, launch_pose
+    from autopilot.mavlink.bridge import MavlinkBridge
+    from autopilot.mavlink.vehicle import MavlinkConfig, MavlinkVehicle
+    from batch.scenario import load_scenario
+    from tests.conftest import ROOT
+    from vehicle.mission import Origin
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml")
+    ap = build_autopilot(sc, MemoryLog())
+    with MavlinkVehicle(MavlinkConfig(Origin(41.0, -8.0), url="udpin:127.0.0.1:0"),
+                        MavlinkBridge.params()) as mav:
+        br = MavlinkBridge(ap, mav, Origin(41.0, -8.0), launch_pose(sc)[0][:3])
+        assert ap.ctrl.inner.Q_hat[0, 0] == 5.0 and ap.observer.k.gate_chi2 == pytest.approx(13.8)
+        assert mav.params.set("UPCH_Q_POS", 8.0) and mav.params.set("FUSE_GATE", 20.0)
+        assert ap.ctrl.inner.Q_hat[0, 0] == 5.0                        # not before the tick
+        br.before_step(0.0)
+        assert np.allclose(np.diag(ap.ctrl.inner.Q_hat), [8.0] * 3 + [50.0] * 3)
+        assert ap.observer.k.gate_chi2 == pytest.approx(20.0)
+        assert not mav.params.set("FUSE_GATE", 1e6)                     # out of range: refused

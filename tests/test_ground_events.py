@@ -42,6 +42,7 @@ class FakeAuv:
         self.wp = np.zeros((0, 3))
         self._mv = self._cv = 0
         self.t0 = time.monotonic()
+        self.t_auto: float | None = None
 
     def step(self, now: float, dt: float) -> VehicleState:
         c = self.v.commands
@@ -63,7 +64,9 @@ class FakeAuv:
                     self.pos = self.pos + d / dist * min(dist, self.speed * dt)
                 if float(np.linalg.norm(target - self.pos)) < 1.0:
                     self.reached, self.cur = self.cur, self.cur + 1
-        t = now - self.t0
+        if self.t_auto is None and c.armed and c.mode == MODES["AUTO"]:
+            self.t_auto = now                     # the run's clock starts with the mission
+        t = 0.0 if self.t_auto is None else now - self.t_auto
         return VehicleState(
             t=t, eta=np.array([*self.pos, 0.0, 0.0, 0.0]), nu=np.zeros(6),
             ref_pos=self.pos.copy(), att_d=np.zeros(3), thrust=np.zeros(4),
@@ -269,7 +272,7 @@ def test_cli_applies_the_link_loss_window_and_records_it(sim, relay, tmp_path, c
     ev = s["events"]
     assert [e["edge"] for e in ev] == ["start", "end"]
     assert all(e["kind"] == "gcs_link_loss" and e["t"] == 1.0 and e["until"] == 3.5 for e in ev)
-    assert ev[0]["clock"] == "wall since MISSION_START"
+    assert ev[0]["clock"] == "t_sim"          # the vehicle's run clock (NAMED_VALUE_FLOAT t_sim)
     assert 1.0 <= ev[0]["at"] < 1.3 and 3.5 <= ev[1]["at"] < 3.8
     # the relay saw a silence of the window's length, and the ground station afterwards
     sent = [(t, m) for t, m in relay.sent if t > t0]

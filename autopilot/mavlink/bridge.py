@@ -17,13 +17,14 @@ Disarmed, the observer runs and the thrusters are idle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from autopilot.core import Autopilot
 from autopilot.guidance.los import LineOfSight
 from autopilot.guidance.mission import HoldGuidance, Leg, MissionGuidance
+from autopilot.observers.fused import FusedObserver
 from vehicle import mission as mi
 from vehicle.geo import geodetic_to_ned
 from vehicle.mission import Origin
@@ -39,7 +40,9 @@ def guidance_params() -> list[ParamSpec]:
             ParamSpec("WPNAV_RADIUS", 2.0, 0.5, 20.0, "m, waypoint acceptance radius"),
             ParamSpec("LOS_LOOKAHEAD", 3.0, 0.0, 20.0, "m, LOS look-ahead (guidance.los)"),
             ParamSpec("UPCH_Q_POS", 5.0, 0.1, 100.0, "eq 5.13 position stiffness"),
-            ParamSpec("UPCH_Q_ANG", 50.0, 1.0, 1000.0, "eq 5.13 angle stiffness")]
+            ParamSpec("UPCH_Q_ANG", 50.0, 1.0, 1000.0, "eq 5.13 angle stiffness"),
+            ParamSpec("FUSE_GATE", 13.8, 1.0, 1000.0, "fused observer: chi-square gate on fixes"),
+            ParamSpec("FUSE_DRIFT", 1e-4, 0.0, 1.0, "fused observer: drift random walk, (m/s)^2/s")]
 
 
 def legs_from_items(items, origin: Origin, speed: float, launch: np.ndarray) -> list[Leg]:
@@ -100,6 +103,10 @@ class MavlinkBridge:
         if inner is not None and hasattr(inner, "Q_hat") and ("UPCH_Q_POS" in ch or "UPCH_Q_ANG" in ch):
             qp, qa = self.mav.params["UPCH_Q_POS"], self.mav.params["UPCH_Q_ANG"]
             inner.Q_hat = np.diag([qp] * 3 + [qa] * 3)             # eq 5.13, from the next tick
+        obs = self.ap.observer
+        if isinstance(obs, FusedObserver) and ("FUSE_GATE" in ch or "FUSE_DRIFT" in ch):
+            obs.k = replace(obs.k, gate_chi2=self.mav.params["FUSE_GATE"],
+                            drift_accel_psd=self.mav.params["FUSE_DRIFT"])
 
     def before_step(self, t: float) -> bool:
         """Apply the ground station's requests; True when the thrusters may run."""
