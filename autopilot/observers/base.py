@@ -175,3 +175,23 @@ class History:
         t0, t1 = self._t[i - 1], self._t[i]
         w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
         return self._x[i - 1] + w * (self._x[i] - self._x[i - 1])
+
+
+class FixBookkeeping:
+    """The counters of an observer that takes beacon fixes itself (EKF, Lyapunov), read from
+    its ``Ledger`` (``self._book``) and its ``accepted_fixes``."""
+
+    _book: Ledger
+    accepted_fixes: int
+
+    @property
+    def rejected_fixes(self) -> int:
+        return self._book.n["rejected_fixes"]
+
+    @property
+    def n_rejected(self) -> int:
+        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
+        return self._book.n["rejected_samples"]
+
+    def counters(self) -> dict[str, int]:
+        return {**self._book.counters(), "accepted_fixes": self.accepted_fixes}

@@ -32,7 +32,7 @@ from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, History, Ledger
+from .base import Estimate, FixBookkeeping, History, Ledger
 
 
 @njit(cache=True)
@@ -73,7 +73,7 @@ class EKFGains:
     max_age: float = 0.5                                   # s, older late INS/depth samples are dropped
 
 
-class EKF:
+class EKF(FixBookkeeping):
     def __init__(self, model: VehicleModel, gains: EKFGains, eta0: np.ndarray,
                  nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
         self.model = model
@@ -85,18 +85,6 @@ class EKF:
         self._hist = History(self.t, self.x[:2], gains.history_s)
         self.accepted_fixes = 0
         self._book = Ledger(extra=("late_dropped",))
-
-    @property
-    def rejected_fixes(self) -> int:
-        return self._book.n["rejected_fixes"]
-
-    @property
-    def n_rejected(self) -> int:
-        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
-        return self._book.n["rejected_samples"]
-
-    def counters(self) -> dict[str, int]:
-        return {**self._book.counters(), "accepted_fixes": self.accepted_fixes}
 
     def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.model

@@ -48,7 +48,7 @@ from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, History, Ledger
+from .base import Estimate, FixBookkeeping, History, Ledger
 
 
 def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +84,7 @@ class LyapunovGains:
     h_max: float = 0.02                          # s, prediction sub-step
 
 
-class LyapunovObserver:
+class LyapunovObserver(FixBookkeeping):
     """Continuous-discrete Lyapunov observer (see module doc); uses fixes, depth, attitude."""
 
     def __init__(self, model: VehicleModel, gains: LyapunovGains, eta0: np.ndarray,
@@ -105,18 +105,6 @@ class LyapunovObserver:
         self._ins: InsSample | None = None
         self._n_gated = 0
         self._book = Ledger()
-
-    @property
-    def rejected_fixes(self) -> int:
-        return self._book.n["rejected_fixes"]
-
-    @property
-    def n_rejected(self) -> int:
-        """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
-        return self._book.n["rejected_samples"]
-
-    def counters(self) -> dict[str, int]:
-        return {**self._book.counters(), "accepted_fixes": self.accepted_fixes}
 
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
