@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import socket
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -60,25 +61,33 @@ def upload(conn, pts_ned: list[list[float]], speed: float = 1.0) -> int:
     raise AssertionError("no MISSION_ACK")
 
 
-@pytest.fixture
-def vehicle(tmp_path):
+@contextmanager
+def mavlink_stack(tmp_path, origin: Origin = ORIGIN):
+    """The real plant and autopilot processes (lockstep, 900 s of simulation), MAVLink on a
+    free loopback port: yields (Stack, port) once the autopilot serves; stops both by PID."""
     port = free_udp_port()
     over = {"duration": 900.0, "reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
             "observer": {"initial_error": {"position": [0, 0, 0]}}}
     st = Stack(tmp_path, over, clock="lockstep",
                extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin",
-                         f"{ORIGIN.lat},{ORIGIN.lon},0"])
-    conn = None
+                         f"{origin.lat},{origin.lon},0"])
     try:
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
+        yield st, port
+    finally:
+        st.close()
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    with mavlink_stack(tmp_path) as (st, port):
         conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                           source_component=190, dialect="common")
-        conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        yield st, conn
-    finally:
-        if conn is not None:
+        try:
+            conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            yield st, conn
+        finally:
             conn.close()
-        st.close()
 
 
 def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):

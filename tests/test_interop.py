@@ -31,7 +31,7 @@ from pymavlink import mavutil
 
 from tests.interop_helpers import (ORIGIN, LineReader, VehicleThread, free_udp_port,
                                    stop_process)
-from tests.test_hil import Stack
+from tests.test_autopilot_mavlink import mavlink_stack
 from vehicle.geo import geodetic_to_ned, ned_to_geodetic
 
 ML = mavutil.mavlink
@@ -46,17 +46,8 @@ def geo(n: float, e: float, depth: float) -> tuple[float, float, float]:
 @pytest.fixture
 def autopilot(tmp_path):
     """The real plant and autopilot processes (lockstep), MAVLink on a free loopback port."""
-    port = free_udp_port()
-    over = {"duration": 900.0, "reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
-            "observer": {"initial_error": {"position": [0, 0, 0]}}}
-    st = Stack(tmp_path, over, clock="lockstep",
-               extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin",
-                         f"{ORIGIN.lat},{ORIGIN.lon},0"])
-    try:
-        assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
+    with mavlink_stack(tmp_path, ORIGIN) as (st, port):
         yield st, port
-    finally:
-        st.close()
 
 
 # ---- MAVSDK ---------------------------------------------------------------------------------
