@@ -441,13 +441,9 @@ def test_cross_track_against_the_leg_being_flown():
 
 # ---- a lossy link --------------------------------------------------------------------------
 
-class LossyRelay:
-    """A UDP relay on loopback between the ground station and the vehicle that drops the
-    first MISSION_COUNT and every second MISSION_ITEM_INT / MISSION_REQUEST_INT /
-    MISSION_REQUEST_LIST the ground station sends."""
-
-    DROP_EVERY_OTHER = {mav.MAVLINK_MSG_ID_MISSION_ITEM_INT, mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
-                        mav.MAVLINK_MSG_ID_MISSION_REQUEST_LIST}
+class UdpRelay:
+    """A UDP relay on loopback between a ground station (it connects to ``url``) and the
+    vehicle; ``forward(data)`` decides, per datagram from the ground station, whether it goes on."""
 
     def __init__(self, vehicle_port: int) -> None:
         import socket
@@ -457,22 +453,17 @@ class LossyRelay:
         self.vehicle = ("127.0.0.1", vehicle_port)
         self.url = f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
         self.gcs = None
-        self.dropped: dict[int, int] = {}
-        self._seen: dict[int, int] = {}
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
-    def _drop(self, data: bytes) -> bool:
-        if len(data) < 10 or data[0] != 0xFD:
-            return False
-        mid = data[7] | data[8] << 8 | data[9] << 16
-        n = self._seen[mid] = self._seen.get(mid, 0) + 1
-        drop = (mid == mav.MAVLINK_MSG_ID_MISSION_COUNT and n == 1) or \
-            (mid in self.DROP_EVERY_OTHER and n % 2 == 1)
-        if drop:
-            self.dropped[mid] = self.dropped.get(mid, 0) + 1
-        return drop
+    @staticmethod
+    def msgid(data: bytes) -> int:
+        """The MAVLink 2 message id of a datagram (-1 for anything else)."""
+        return data[7] | data[8] << 8 | data[9] << 16 if len(data) >= 10 and data[0] == 0xFD else -1
+
+    def forward(self, data: bytes) -> bool:
+        return True
 
     def _run(self) -> None:
         while not self.stop.is_set():
@@ -485,13 +476,37 @@ class LossyRelay:
                     self.sock.sendto(data, self.gcs)
             else:
                 self.gcs = addr
-                if not self._drop(data):
+                if self.forward(data):
                     self.sock.sendto(data, self.vehicle)
 
     def close(self) -> None:
         self.stop.set()
         self.thread.join(2.0)
         self.sock.close()
+
+
+class LossyRelay(UdpRelay):
+    """Drops the first MISSION_COUNT and every second MISSION_ITEM_INT / MISSION_REQUEST_INT /
+    MISSION_REQUEST_LIST the ground station sends."""
+
+    DROP_EVERY_OTHER = {mav.MAVLINK_MSG_ID_MISSION_ITEM_INT, mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+                        mav.MAVLINK_MSG_ID_MISSION_REQUEST_LIST}
+
+    def __init__(self, vehicle_port: int) -> None:
+        self.dropped: dict[int, int] = {}
+        self._seen: dict[int, int] = {}
+        super().__init__(vehicle_port)
+
+    def forward(self, data: bytes) -> bool:
+        mid = self.msgid(data)
+        if mid < 0:
+            return True
+        n = self._seen[mid] = self._seen.get(mid, 0) + 1
+        drop = (mid == mav.MAVLINK_MSG_ID_MISSION_COUNT and n == 1) or \
+            (mid in self.DROP_EVERY_OTHER and n % 2 == 1)
+        if drop:
+            self.dropped[mid] = self.dropped.get(mid, 0) + 1
+        return not drop
 
 
 def test_upload_and_download_survive_dropped_messages(sim):

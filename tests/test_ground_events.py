@@ -10,8 +10,6 @@ vehicle's FS_GCS_ACT set to SURFACE, the window from the mission file as written
 from __future__ import annotations
 
 import json
-import math
-import socket
 import threading
 import time
 from pathlib import Path
@@ -21,9 +19,10 @@ import pytest
 
 from autopilot.mavlink import MODES, MavlinkConfig, MavlinkVehicle, VehicleState
 from ground.cli import main
-from ground.missions import add_home, items_to_ned
+from ground.missions import items_to_ned
 from ground.station import GroundStation, WaitTimeout, mavutil
 from pymavlink.dialects.v20 import common as mav
+from tests.test_ground import UdpRelay
 from vehicle.geo import ned_to_geodetic
 from vehicle.mission import FRAME_GLOBAL_RELATIVE_ALT, NAV_WAYPOINT, MissionItem, Origin
 
@@ -111,44 +110,19 @@ class Sim:
         assert self.error is None, f"vehicle thread: {self.error!r}"
 
 
-class CountingRelay:
-    """UDP relay between the ground station and the vehicle: ``sent`` lists (monotonic time,
-    MAVLink 2 msgid) of every datagram from the ground station."""
+class CountingRelay(UdpRelay):
+    """``sent`` lists (monotonic time, MAVLink 2 msgid) of every datagram from the ground station."""
 
     def __init__(self, vehicle_port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.vehicle = ("127.0.0.1", vehicle_port)
-        self.url = f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
-        self.gcs = None
         self.sent: list[tuple[float, int]] = []
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
+        super().__init__(vehicle_port)
 
-    def _run(self) -> None:
-        while not self.stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except OSError:
-                continue
-            if addr == self.vehicle:
-                if self.gcs is not None:
-                    self.sock.sendto(data, self.gcs)
-            else:
-                self.gcs = addr
-                mid = data[7] | data[8] << 8 | data[9] << 16 if data[:1] == b"\xfd" else -1
-                self.sent.append((time.monotonic(), mid))
-                self.sock.sendto(data, self.vehicle)
+    def forward(self, data: bytes) -> bool:
+        self.sent.append((time.monotonic(), self.msgid(data)))
+        return True
 
     def between(self, t0: float, t1: float) -> list[int]:
         return [m for t, m in list(self.sent) if t0 <= t < t1]
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(2.0)
-        self.sock.close()
 
 
 @pytest.fixture
