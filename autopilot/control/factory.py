@@ -9,8 +9,11 @@ from .backstepping import Backstepping, BacksteppingGains
 from .base import SafeController
 from .pch import FORMS, PHI_FORMS, PCHController, PCHGains
 from .underactuated import DOF, UnderactuatedGains, UnderactuatedPCH
+from .underactuated_bounded import BoundedShaping, BoundedUnderactuatedPCH
 
 TYPES = ("pch", "underactuated_pch", "backstepping")
+# thesis: eq 5.15 as designed; bounded: the saturation-aware form (underactuated_bounded.py)
+UNDERACTUATED_FORMS = ("thesis", "bounded")
 
 
 def build_controller(sec: Section, model: VehicleModel) -> SafeController:
@@ -34,7 +37,19 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
                 D_a=sec.vector("D_a", 6), actuated=tuple(act))
-            inner = UnderactuatedPCH(model, gains)
+            form = sec.string("form", default="thesis", choices=UNDERACTUATED_FORMS)
+            if form == "bounded":
+                b = sec.section("bounded", default={})
+                d = BoundedShaping()
+                shaping = BoundedShaping(
+                    alpha=b.number("alpha", default=d.alpha, positive=True, hi=1.0),
+                    beta=b.number("beta", default=d.beta, positive=True, hi=1.0),
+                    heave_share=b.number("heave_share", default=d.heave_share, positive=True, hi=1.0),
+                    u_min=b.number("u_min", "m/s", default=d.u_min, positive=True),
+                    u_max=b.number("u_max", "m/s", default=d.u_max, positive=True))
+                inner = BoundedUnderactuatedPCH(model, gains, shaping)
+            else:
+                inner = UnderactuatedPCH(model, gains)
         else:
             gains = BacksteppingGains(
                 k_e=sec.number("k_e", positive=True), K_phi=sec.vector("K_phi", 3),

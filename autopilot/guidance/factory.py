@@ -5,7 +5,7 @@ import numpy as np
 
 from vehicle.config import Section
 
-from .guidance import Guidance, LOSGuidance, TrajectoryGuidance, Trajectory
+from .guidance import Guidance, LOSGuidance, Pacing, TrajectoryGuidance, Trajectory
 from .los import LineOfSight
 from .trajectories import Helix, SpeedProfile, Waypoints
 
@@ -50,4 +50,13 @@ def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
                           controller.number("los_min_distance", "m", default=0.5, positive=True))
     except ValueError as exc:
         raise controller.error("los_look_ahead", str(exc)) from None
-    return LOSGuidance(trajectory, los)
+    pacing = None
+    if controller.string("form", default="thesis") == "bounded":   # the bounded law's path clock
+        pc = controller.section("pacing", default={})
+        try:
+            pacing = Pacing(pc.number("d0", "m", default=3.0, nonneg=True),
+                            pc.number("d1", "m", default=4.0, positive=True),
+                            pc.number("rho_min", default=0.1, positive=True, hi=1.0))
+        except ValueError as exc:
+            raise controller.error("pacing", str(exc)) from None
+    return LOSGuidance(trajectory, los, pacing)

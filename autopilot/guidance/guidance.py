@@ -34,13 +34,51 @@ class TrajectoryGuidance:
         return ref, ref
 
 
+class Pacing:
+    """Path clock for a vehicle that cannot keep up (used with the bounded law): the
+    reference is evaluated at a path time tau that advances at a rate
+        rho = clip(1 - (lag - d0) / d1, rho_min, 1),
+    where lag is how far (m) the vehicle is behind the reference along the path's direction
+    of travel. Within d0 it is the time-parametrised reference (rho = 1); a vehicle slowed by
+    the current (or by the bounded law's speed governor) follows the same path later instead
+    of cutting across it to catch up at a speed it cannot hold. ``slip`` = t - tau is the
+    schedule slip, reported with the tracking error."""
+
+    def __init__(self, d0: float = 3.0, d1: float = 4.0, rho_min: float = 0.1) -> None:
+        if not (d0 >= 0 and d1 > 0 and 0 < rho_min <= 1):
+            raise ValueError("pacing needs d0 >= 0 m, d1 > 0 m and 0 < rho_min <= 1")
+        self.d0, self.d1, self.rho_min = float(d0), float(d1), float(rho_min)
+        self.tau: float | None = None
+        self._t: float | None = None
+        self.rho = 1.0
+
+    def __call__(self, t: float, p: np.ndarray, trajectory: Trajectory) -> Reference:
+        if self.tau is None or self._t is None:
+            self.tau, self._t = float(t), float(t)
+        dt = float(t) - self._t
+        if dt > 0:
+            self.tau += self.rho * dt
+        self._t = float(t)
+        ref = trajectory(self.tau)
+        v = ref.eta_dot[:3]
+        sp = float(np.linalg.norm(v))
+        lag = float((ref.eta[:3] - p[:3]) @ v) / sp if sp > 1e-6 else 0.0
+        self.rho = min(1.0, max(self.rho_min, 1.0 - (lag - self.d0) / self.d1))
+        return ref
+
+    @property
+    def slip(self) -> float:
+        return 0.0 if self.tau is None or self._t is None else self._t - self.tau
+
+
 class LOSGuidance:
-    def __init__(self, trajectory: Trajectory, los: LineOfSight) -> None:
+    def __init__(self, trajectory: Trajectory, los: LineOfSight, pacing: Pacing | None = None) -> None:
         self.trajectory = trajectory
         self.los = los
+        self.pacing = pacing
 
     def __call__(self, t: float, eta: np.ndarray) -> tuple[Reference, Reference]:
-        ref = self.trajectory(t)
+        ref = self.trajectory(t) if self.pacing is None else self.pacing(t, eta, self.trajectory)
         theta_d, psi_d = self.los(eta[:3], ref.eta[:3], ref.eta_dot[:3], eta[5])
         eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])        # phi_d = phi (eq 5.1-5.2)
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)

@@ -1,0 +1,157 @@
+"""Saturation-aware ("bounded") form of the underactuated PCH law of chapter 5.
+
+Not in the thesis: our extension for a vehicle whose thrusters cannot meet the demand.
+
+Why (diagnosed on the ch5_spiral run with a 1.5x current and on ch6_fused_1hz at r = 30 m,
+see benchmarks/study_robustness.py): MARES turns with two tail thrusters 0.22 m apart, so its
+largest yaw moment is N_max = 0.11 m x 91 N = 10 N m. The Munk moment of the added masses,
+the yaw row of C(nu) nu (eq 2.11), is (m_v - m_u) u v = 41 kg x u v: at 1 m/s with a sway of
+0.25 m/s (a lateral current force of 7 N gives that much) it exceeds N_max and is
+destabilising. The thesis law (eq 5.15) then asks for up to 60 N m of yaw; the allocator
+clips it, the yaw loop becomes a bang-bang limit cycle (r = +-1 rad/s), the pitch loop
+follows, and the C(nu) nu coupling of those rates pumps the unactuated, undamped roll
+(restoring moment <= 1.4 N m) until the vehicle capsizes.
+
+The bounded form keeps the structure of eq 5.15,
+    G1 u = [g(eta) - D_a nu - J(eta)^T grad V(eta_t)]_actuated rows,
+but shapes the potential with a bounded gradient (a "saturated PD" potential,
+V = sum q k^2 log cosh(e / k), so grad V = q k tanh(e / k) -> q e for small errors, i.e. the
+thesis law near the reference):
+- the attitude gradients are bounded to a share ``alpha`` of the pitch / yaw moment the
+  thrusters can give, leaving the damping D_a room to brake: no bang-bang;
+- the horizontal position gradient is bounded (radially, keeping its direction) to a share
+  of the surge authority, the depth gradient to a share of the heave authority;
+- the errors are mapped to body forces through J(eta) at phi = 0 (roll-decoupled): with
+  J(eta) itself a rolled vehicle turns the lateral position error into heave force
+  (sin(phi) x the cross-track gradient) and the heading error into pitch moment
+  (sin(phi) / cos(theta) x the yaw gradient), the heave / pitch thrusters then oscillate at
+  the roll period and, through the C(nu) nu coupling, pump the undamped roll (observed:
+  roll grew from 0.05 to capsize in 30 s with a 1 rad heading error and 30 m behind);
+- a speed governor, extra surge damping d_speed (|u| - u_ok) above the speed at which the
+  Munk moment of the current sway still fits in the yaw authority,
+  u_ok = beta N_max / ((m_v - m_u) |v|): the vehicle slows down where it could not hold its
+  heading, instead of losing it. (Damping is passive: it only removes energy.)
+Within the bounds it is the thesis law. It is not a proof of stability: the criteria are
+tested (tests/test_robustness.py) on the chapter 5/6 scenarios and the two runs above.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.guidance.trajectories import Reference
+from vehicle.kinematics import J
+from vehicle.model import VehicleModel
+
+from .base import ControlOutput
+from .pch import angle_error
+from .underactuated import DOF, UnderactuatedGains
+
+
+@dataclass(frozen=True)
+class BoundedShaping:
+    alpha: float = 1.0          # share of the pitch / yaw moment authority for the potential
+    beta: float = 0.8           # share of the yaw authority the Munk moment may take
+    heave_share: float = 0.6    # share of the heave authority for the depth potential
+    surge_share: float = 0.5    # share of the surge authority for the horizontal potential
+    d_speed: float = 60.0       # N s/m, speed-governor damping above the speed cap
+    u_min: float = 0.3          # m/s, the speed cap never goes below this
+    u_max: float = 2.0          # m/s, nor above this
+
+    def __post_init__(self) -> None:
+        if self.d_speed < 0:
+            raise ValueError("d_speed must be >= 0")
+        for name in ("alpha", "beta", "heave_share", "surge_share"):
+            v = getattr(self, name)
+            if not 0.0 < v <= 1.0:
+                raise ValueError(f"{name} must be in (0, 1], got {v}")
+        if not 0.0 < self.u_min < self.u_max:
+            raise ValueError("need 0 < u_min < u_max")
+
+
+def axis_authority(B_T: np.ndarray, f_min: float, f_max: float) -> np.ndarray:
+    """Largest generalised force (6,) each axis can get in both directions alone."""
+    half = 0.5 * (f_max - f_min)
+    return np.abs(B_T).sum(axis=1) * half
+
+
+class BoundedUnderactuatedPCH:
+    """eq 5.15 with a bounded-gradient potential sized by the thruster authority (module doc)."""
+
+    def __init__(self, model: VehicleModel, gains: UnderactuatedGains,
+                 shaping: BoundedShaping = BoundedShaping()) -> None:
+        self.model = model
+        self.k = gains
+        self.s = shaping
+        self.idx = [DOF[d] for d in gains.actuated]
+        self.actuated = tuple(self.idx)
+        self._mask = np.zeros(6)
+        self._mask[self.idx] = 1.0
+        self.D_a = np.diag(gains.D_a)
+        thr = model.params.thrusters
+        self.authority = axis_authority(thr.B_T, thr.f_min, thr.f_max)
+        M = model.M
+        self.munk = abs(M[1, 1] - M[0, 0])                  # kg, yaw row of C(nu) nu per u v
+        self.X_uu = abs(float(model.params.D_derivs[0, 0]))     # kg/m, surge drag
+        q_p, q_a = gains.q_pos, gains.q_ang
+        self.k_ang = np.array([np.inf, shaping.alpha * self.authority[4] / q_a,
+                               shaping.alpha * self.authority[5] / q_a])
+        self.k_z = shaping.heave_share * self.authority[2] / q_p
+        self.k_h = shaping.surge_share * self.authority[0] / q_p
+        self.u_ok = shaping.u_max
+
+    def _speed_cap(self, v: float) -> float:
+        """u_ok = beta N_max / ((m_v - m_u) |v|), clipped to [u_min, u_max]."""
+        s = self.s
+        if abs(v) < 1e-6:
+            return s.u_max
+        return float(np.clip(s.beta * self.authority[5] / (self.munk * abs(v)), s.u_min, s.u_max))
+
+    def grad_V(self, eta_t: np.ndarray) -> np.ndarray:
+        """Bounded potential gradient (NED position part, then the three angles)."""
+        q_p, q_a = self.k.q_pos, self.k.q_ang
+        out = np.empty(6)
+        e_h = eta_t[:2]
+        n = float(np.hypot(e_h[0], e_h[1]))
+        k_h = self.k_h
+        out[:2] = q_p * k_h * np.tanh(n / k_h) * e_h / n if n > 1e-9 else 0.0
+        out[2] = q_p * self.k_z * np.tanh(eta_t[2] / self.k_z)
+        out[3] = q_a * eta_t[3]                                    # phi_t = 0 (phi_d = phi)
+        out[4:] = q_a * self.k_ang[1:] * np.tanh(eta_t[4:] / self.k_ang[1:])
+        return out
+
+    def V(self, eta_t: np.ndarray) -> float:
+        """The bounded potential, sum q k^2 log cosh(e / k), at the current bounds."""
+        q_p, q_a = self.k.q_pos, self.k.q_ang
+        k_h = self.k_h
+        n = float(np.hypot(eta_t[0], eta_t[1]))
+        v = q_p * k_h ** 2 * _logcosh(n / k_h) + q_p * self.k_z ** 2 * _logcosh(eta_t[2] / self.k_z)
+        v += 0.5 * q_a * eta_t[3] ** 2
+        v += float(np.sum(q_a * self.k_ang[1:] ** 2 * _logcosh(eta_t[4:] / self.k_ang[1:])))
+        return float(v)
+
+    def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
+             dt: float) -> ControlOutput:
+        m = self.model
+        eta_t = angle_error(eta, ref.eta)
+        gV = self.grad_V(eta_t)
+        level = eta.copy()
+        level[3] = 0.0                   # roll-decoupled: errors map through J at phi = 0
+        tau = m.g(eta) - self.D_a @ nu - J(level).T @ gV
+        self.u_ok = self._speed_cap(float(nu[1]))
+        over = abs(float(nu[0])) - self.u_ok
+        if over > 0:                     # speed governor: extra surge damping above the cap
+            tau[0] -= self.s.d_speed * over * np.sign(nu[0])
+        tau *= self._mask
+        H_s = 0.5 * float(nu @ m.M @ nu) + self.V(eta_t)
+        return ControlOutput(tau=tau, H_s=H_s, eta_d=ref.eta, extra={"u_ok": self.u_ok})
+
+    def applied(self, tau: np.ndarray) -> None:
+        """The law keeps no memory of the applied force."""
+
+
+def _logcosh(x):
+    """log cosh x without overflow."""
+    a = np.abs(x)
+    return a + np.log1p(np.exp(-2.0 * a)) - np.log(2.0)
