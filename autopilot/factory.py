@@ -13,7 +13,10 @@ from autopilot.control.factory import build_controller
 from autopilot.core import Actuation, Autopilot, LogSink
 from autopilot.guidance.factory import build_guidance, build_reference
 from autopilot.observers.factory import build_observer
+from vehicle.config import ConfigError
 from vehicle.model import VehicleModel
+
+INITIAL_ERROR_KEYS = ("position", "euler_deg", "nu")     # observer.initial_error
 
 if TYPE_CHECKING:
     from batch.scenario import Scenario
@@ -21,7 +24,7 @@ if TYPE_CHECKING:
 
 def launch_pose(sc: "Scenario") -> tuple[np.ndarray, np.ndarray]:
     """(eta0, nu0) the observer is initialised with."""
-    init_err = sc.observer.section("initial_error", default={})
+    init_err = sc.observer.section("initial_error", default={}).check_keys(INITIAL_ERROR_KEYS)
     e0 = np.concatenate([init_err.vector("position", 3, "m", default=[0.0] * 3),
                          np.radians(init_err.vector("euler_deg", 3, "deg", default=[0.0] * 3))])
     nu_e0 = init_err.vector("nu", 6, default=[0.0] * 6)
@@ -36,7 +39,7 @@ def uses_estimate(sc: "Scenario") -> bool:
 
 def build_autopilot(sc: "Scenario", log: LogSink) -> Autopilot:
     if sc.controller is None or sc.reference is None:
-        raise ValueError("scenario has no controller/reference")
+        raise ConfigError(f"{sc.path.name}: a closed-loop run needs a controller and a reference")
     nominal = VehicleModel(sc.nominal)
     traj = build_reference(sc.reference, sc.duration)
     ctrl = build_controller(sc.controller, nominal)
@@ -44,7 +47,10 @@ def build_autopilot(sc: "Scenario", log: LogSink) -> Autopilot:
     thr = nominal.params.thrusters
     ideal = sc.actuator == "ideal"
     if ctrl.actuated is not None:
-        alloc = PriorityAllocator(thr, list(ctrl.actuated))
+        try:
+            alloc = PriorityAllocator(thr, list(ctrl.actuated))
+        except ValueError as exc:
+            raise sc.controller.error("actuated", f"{exc} (vehicle {sc.nominal.name})") from None
     else:
         alloc = None if ideal else PseudoInverse(thr)
     observer = None

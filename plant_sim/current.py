@@ -24,7 +24,9 @@ class CurrentConfig:
 
     @classmethod
     def from_section(cls, sec: Section) -> "CurrentConfig":
-        gm = sec.section("gauss_markov", default={})
+        """From a scenario's ``current`` section (every key optional; unknown keys are errors)."""
+        sec.check_keys(("gauss_markov", "velocity_ned"))
+        gm = sec.section("gauss_markov", default={}).check_keys(("T", "B", "b0", "b_max"))
         T = gm.vector("T", 6, "s", default=[100.0] * 6)
         if np.any(T <= 0):
             raise gm.error("T", "time constants must be > 0 s")

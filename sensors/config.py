@@ -17,6 +17,28 @@ from .ins import ChannelNoise, Ins
 _STREAM = {"ins": 1, "depth": 2, "beacon": 3}
 BURST_STREAM = 100
 
+# the keys each sensor takes (read in build_sensors below); an unknown key is an error
+COMMON_KEYS = ("enabled", "rate", "dropout")
+CHANNELS = ("attitude", "gyro", "velocity")                  # ins channels, ChannelNoise each
+CHANNEL_KEYS = ("noise_sigma", "bias_sigma", "bias_T")
+KEYS: dict[str, tuple[str, ...]] = {
+    "ins": COMMON_KEYS + ("latency",) + CHANNELS,
+    "depth": COMMON_KEYS + ("noise_sigma", "latency"),
+    "beacon": COMMON_KEYS + ("position", "sound_speed", "processing_delay", "outlier_probability",
+                             "outlier_sigma", "noise_sigma", "noise_per_meter"),
+}
+
+
+def check_sensor_keys(cfg: Section) -> None:
+    """Unknown sensors and keys, at every level (also for a partial ``sensor_overrides``)."""
+    cfg.check_keys(tuple(_STREAM), noun="sensor")
+    for kind in cfg.data:
+        s = cfg.section(kind).check_keys(KEYS[kind], f" for {kind}")
+        if kind == "ins":
+            for ch in CHANNELS:
+                if s.has(ch):
+                    s.section(ch).check_keys(CHANNEL_KEYS)
+
 
 def load_sensor_config(path: str | Path) -> Section:
     path = Path(path)
@@ -27,9 +49,7 @@ def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
     """Sensors keyed by kind; each gets its own Generator seeded by (seed, stream), and one for
     its dropout bursts seeded by (seed, 100 + stream) (``PeriodicSensor.burst_rng``)."""
     out: dict[str, PeriodicSensor] = {}
-    for kind in cfg.data:
-        if kind not in _STREAM:
-            raise cfg.error(str(kind), f"unknown sensor (expected one of {', '.join(_STREAM)})")
+    check_sensor_keys(cfg)
     for kind, stream in _STREAM.items():
         if not cfg.has(kind):
             continue
@@ -40,24 +60,28 @@ def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
         rate = s.number("rate", "Hz", positive=True)
         dropout = s.number("dropout", "probability", default=0.0, lo=0.0, hi=0.999)
         if kind == "ins":
-            ch = [_channel(s.section(name)) for name in ("attitude", "gyro", "velocity")]
+            ch = [_channel(s.section(name)) for name in CHANNELS]
             out[kind] = Ins(rng, rate, *ch, latency=s.number("latency", "s", default=0.0, nonneg=True),
                             dropout=dropout)
         elif kind == "depth":
             out[kind] = DepthSensor(rng, rate, s.number("noise_sigma", "m", nonneg=True),
                                     s.number("latency", "s", default=0.0, nonneg=True), dropout)
         else:
-            out[kind] = Beacon(
-                rng, rate, position=s.vector("position", 3, "m"),
-                sound_speed=s.number("sound_speed", "m/s", positive=True),
-                processing_delay=s.number("processing_delay", "s", nonneg=True),
-                dropout=dropout,
-                outlier_probability=s.number("outlier_probability", "probability", lo=0.0, hi=0.999),
-                outlier_sigma=s.number("outlier_sigma", "m", nonneg=True),
-                noise_sigma=s.number("noise_sigma", "m", nonneg=True),
-                noise_per_meter=s.number("noise_per_meter", "m/m", nonneg=True))
+            out[kind] = _beacon(s, rng, rate, dropout)
         out[kind].burst_rng = np.random.default_rng([seed, BURST_STREAM + stream])
     return out
+
+
+def _beacon(s: Section, rng: np.random.Generator, rate: float, dropout: float) -> Beacon:
+    return Beacon(
+        rng, rate, position=s.vector("position", 3, "m"),
+        sound_speed=s.number("sound_speed", "m/s", positive=True),
+        processing_delay=s.number("processing_delay", "s", nonneg=True),
+        dropout=dropout,
+        outlier_probability=s.number("outlier_probability", "probability", lo=0.0, hi=0.999),
+        outlier_sigma=s.number("outlier_sigma", "m", nonneg=True),
+        noise_sigma=s.number("noise_sigma", "m", nonneg=True),
+        noise_per_meter=s.number("noise_per_meter", "m/m", nonneg=True))
 
 
 def _channel(s: Section) -> ChannelNoise:

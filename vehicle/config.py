@@ -3,13 +3,23 @@
 Every problem is reported as one ``ConfigError`` line that names the file and the
 dotted key, e.g. ``mares.yaml: drag.X_uu: expected a number (kg/m), got 'fast'``.
 Nothing is half-applied: a loader either returns a complete object or raises.
+
+Unknown keys are errors, with the closest known key as a hint. The code that reads a section
+declares the keys it knows, next to where it reads them, per type where the keys depend on one::
+
+    KEYS = {"circle": COMMON + ("depth",), "helix": COMMON + ("z0", "slope", "z_max")}
+    sec.check_keys(KEYS[kind], f" for a {kind}")
+    # -> "s.yaml: reference.dpeth: unknown key for a helix (did you mean 'depth'?)"
+
+Adding a key to a section is adding it to that tuple and reading it.
 """
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -54,6 +64,18 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def unknown_key(key: Any, allowed: Sequence[str], what: str = "", noun: str = "key") -> str:
+    """``unknown key (did you mean 'q_ang'?)``, or the list of known keys if none is close."""
+    close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
+    if close:
+        hint = f"did you mean {close[0]!r}?"
+    elif allowed:
+        hint = f"known {noun}s{what}: {', '.join(allowed)}"
+    else:
+        hint = f"this section takes no {noun}s{what}"
+    return f"unknown {noun}{what} ({hint})"
+
+
 class Section:
     """A view of a config mapping that knows its file and key path for error messages."""
 
@@ -63,6 +85,23 @@ class Section:
         self.data = data
         self.source = source
         self.path = path
+        self.allowed: tuple[str, ...] | None = None   # set by check_keys
+
+    def check_keys(self, allowed: Iterable[str], what: str = "", noun: str = "key") -> "Section":
+        """Reject any key not in ``allowed`` (a one-line error with the closest known key);
+        ``what`` qualifies the message, e.g. ``" for a helix"``. Returns self."""
+        allowed = tuple(allowed)
+        self.allowed = allowed
+        for k in self.data:
+            if k not in allowed:
+                raise self.error(str(k), unknown_key(k, allowed, what, noun))
+        return self
+
+    def _missing(self, key: str) -> ConfigError:
+        """``missing key``, pointing at a present key that looks like a misspelling of it."""
+        others = [str(k) for k in self.data if self.allowed is None or k not in self.allowed]
+        close = difflib.get_close_matches(key, others, n=1, cutoff=0.8)
+        return self.error(key, "missing key" + (f" (found {close[0]!r}: misspelled?)" if close else ""))
 
     def _key(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -76,7 +115,7 @@ class Section:
     def raw(self, key: str, default: Any = ...) -> Any:
         if key not in self.data:
             if default is ...:
-                raise self.error(key, "missing key")
+                raise self._missing(key)
             return default
         return self.data[key]
 
@@ -131,7 +170,9 @@ class Section:
         if not isinstance(value, str):
             raise self.error(key, f"expected a string, got {_show(value)}")
         if choices is not None and value not in choices:
-            raise self.error(key, f"must be one of {', '.join(choices)}; got {value!r}")
+            close = difflib.get_close_matches(value, list(choices), n=1, cutoff=0.6)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise self.error(key, f"must be one of {', '.join(choices)}; got {value!r}{hint}")
         return value
 
     def boolean(self, key: str, default: Any = ...) -> bool:

@@ -66,9 +66,24 @@ class VehicleParams:
 
 
 def load_vehicle(path: str | Path) -> VehicleParams:
-    """Load and validate a vehicle file (see configs/vehicles/mares.yaml)."""
+    """Load and validate a vehicle file (see configs/vehicles/mares.yaml); an unknown key at
+    any level is an error naming the closest known key."""
     path = Path(path)
-    return vehicle_from_dict(load_yaml(path), path.name)
+    data = load_yaml(path)
+    top = Section(data, path.name).check_keys(
+        ("name", "rigid_body", "restoring", "added_mass", "drag", "thrusters", "thruster_limits"))
+    for key, keys in (("rigid_body", ("mass", "r_g", "inertia")),
+                      ("restoring", ("gravity", "buoyancy_ratio", "r_b")),
+                      ("added_mass", tuple(ADDED_MASS_KEYS)), ("drag", tuple(DRAG_KEYS)),
+                      ("thruster_limits", ("max_forward", "max_reverse", "time_constant"))):
+        if top.has(key):
+            sec = top.section(key).check_keys(keys)
+            if key == "rigid_body" and sec.has("inertia"):
+                sec.section("inertia").check_keys(("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"))
+    if isinstance(top.raw("thrusters", default=None), list):
+        for it in top.items("thrusters"):
+            it.check_keys(("name", "position", "direction"))
+    return vehicle_from_dict(data, path.name)
 
 
 def vehicle_from_dict(data: dict, source: str = "<vehicle>") -> VehicleParams:

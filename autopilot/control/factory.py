@@ -1,7 +1,13 @@
-"""Build a controller from a scenario's ``controller`` section (gains from configs/)."""
+"""Build a controller from a scenario's ``controller`` section (gains from configs/).
+
+The keys each type takes are the tuples below, next to the code that reads them; an unknown key
+is a one-line error with the closest known key (``controller.qang: unknown key for
+underactuated_pch (did you mean 'q_ang'?)``).
+"""
 from __future__ import annotations
 
 
+from autopilot.guidance.factory import LOS_KEYS
 from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
@@ -11,13 +17,23 @@ from .pch import FORMS, PHI_FORMS, PCHController, PCHGains
 from .underactuated import DOF, UnderactuatedGains, UnderactuatedPCH
 
 TYPES = ("pch", "underactuated_pch", "backstepping")
+UNDERACTUATED_FORMS = ("thesis", "bounded")      # the thesis law as printed, or the bounded form
+
+COMMON_KEYS = ("type", "rate")                   # rate (Hz) is read by batch/scenario.py
+KEYS: dict[str, tuple[str, ...]] = {
+    "pch": COMMON_KEYS + ("Q_hat", "D_a", "form", "gamma", "l2_sign", "adaptive"),
+    "underactuated_pch": COMMON_KEYS + ("actuated", "q_pos", "q_ang", "D_a", "form") + LOS_KEYS,
+    "backstepping": COMMON_KEYS + ("k_e", "K_phi", "K_z2", "delta", "fd_eps"),
+}
+ADAPTIVE_KEYS = ("Q", "phi_form", "theta0")      # controller.adaptive (pch only)
 
 
 def build_controller(sec: Section, model: VehicleModel) -> SafeController:
     kind = sec.string("type", choices=TYPES)
+    sec.check_keys(KEYS[kind], f" for {kind}")
     try:
         if kind == "pch":
-            ad = sec.section("adaptive") if sec.has("adaptive") else None
+            ad = sec.section("adaptive").check_keys(ADAPTIVE_KEYS) if sec.has("adaptive") else None
             gains = PCHGains(
                 Q_hat=sec.vector("Q_hat", 6), D_a=sec.vector("D_a", 6),
                 form=sec.string("form", default="literal", choices=FORMS),
@@ -30,7 +46,8 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
         elif kind == "underactuated_pch":
             act = sec.raw("actuated", default=["surge", "heave", "pitch", "yaw"])
             if not isinstance(act, list) or any(a not in DOF for a in act):
-                raise sec.error("actuated", f"expected a list of axes from {list(DOF)}")
+                raise sec.error("actuated", f"expected a list of axes from {list(DOF)}, got {act!r}")
+            sec.string("form", default="thesis", choices=UNDERACTUATED_FORMS)
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
                 D_a=sec.vector("D_a", 6), actuated=tuple(act))

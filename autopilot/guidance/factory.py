@@ -1,4 +1,8 @@
-"""Build a reference trajectory from a scenario's ``reference`` section."""
+"""Build a reference trajectory from a scenario's ``reference`` section.
+
+The keys each type takes are the tuples below, next to the code that reads them (the
+trajectory of a scripted mission takes the same keys, ground/missions/scripted.py).
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -10,12 +14,20 @@ from .los import LineOfSight
 from .trajectories import Helix, SpeedProfile, Waypoints
 
 TYPES = ("circle", "helix", "waypoints")
+PATH_KEYS = ("type", "center", "radius", "v_max", "t_ramp", "path_duration", "phase_deg")
+KEYS: dict[str, tuple[str, ...]] = {
+    "circle": PATH_KEYS + ("depth",),
+    "helix": PATH_KEYS + ("z0", "slope", "z_max"),
+    "waypoints": ("type", "points", "speed"),
+}
+LOS_KEYS = ("los_look_ahead", "los_min_distance")   # in the controller section (build_guidance)
 
 
 def build_reference(sec: Section, duration: float):
     kind = sec.string("type", choices=TYPES)
+    sec.check_keys(KEYS[kind], f" for a {kind}")
     if kind == "waypoints":
-        pts = [it for it in sec.raw("points")] if sec.has("points") else None
+        pts = sec.raw("points")
         if not isinstance(pts, list) or len(pts) < 2:
             raise sec.error("points", "expected a list of at least two [x, y, z] points (m)")
         P = np.array([Section({"p": p}, sec.source, f"{sec.path}.points[{i}]").vector("p", 3, "m")

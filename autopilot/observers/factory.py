@@ -1,9 +1,14 @@
-"""Build an observer from a scenario's ``observer`` section."""
+"""Build an observer from a scenario's ``observer`` section.
+
+The keys each type takes (and the keys of its ``gains`` and ``fusion`` subsections) are the
+tuples below, next to the code that reads them; an unknown key is a one-line error with the
+closest known key.
+"""
 from __future__ import annotations
 
 import numpy as np
 
-from vehicle.config import ConfigError, Section
+from vehicle.config import Section
 from vehicle.model import VehicleModel
 
 from .ekf import EKF, EKFGains
@@ -12,11 +17,25 @@ from .lyapunov import LyapunovGains, LyapunovObserver
 from .pch import PCHObserver, PCHObserverGains
 
 TYPES = ("pch", "fused", "lyapunov", "ekf")
+# feedback and initial_error are read by autopilot/factory.py (uses_estimate, launch_pose)
+COMMON_KEYS = ("type", "feedback", "initial_error", "gains")
+KEYS: dict[str, tuple[str, ...]] = {
+    "pch": COMMON_KEYS, "fused": COMMON_KEYS + ("fusion",), "lyapunov": COMMON_KEYS, "ekf": COMMON_KEYS,
+}
+PCH_GAIN_KEYS = ("lambda_z", "Lambda2", "D_o1", "D_o2", "D_o3")
+GAIN_KEYS: dict[str, tuple[str, ...]] = {
+    "pch": PCH_GAIN_KEYS,
+    "fused": PCH_GAIN_KEYS,
+    "lyapunov": ("fix_rate_hz", "fix_rates", "depth_rates", "att_rate", "bias_T"),
+    "ekf": (),                                   # EKFGains defaults (none read from the config yet)
+}
+FUSION_KEYS = ("drift_accel_psd", "pos_psd", "gate_chi2")
 
 
 def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
     kind = sec.string("type", choices=TYPES)
-    g = sec.section("gains", default={})
+    sec.check_keys(KEYS[kind], f" for a {kind} observer")
+    g = sec.section("gains", default={}).check_keys(GAIN_KEYS[kind], f" for a {kind} observer")
     if kind == "ekf":
         return EKF(model, EKFGains(), eta0, nu0, t0)
     if kind == "lyapunov":
@@ -29,23 +48,27 @@ def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.
             bias_T=g.number("bias_T", "s", default=d.bias_T, positive=True))
         try:
             return LyapunovObserver(model, lg, eta0, nu0, t0)
-        except ValueError as exc:
+        except (ValueError, np.linalg.LinAlgError) as exc:
             raise g.error("fix_rates", f"cannot place the observer poles: {exc}") from None
+    D = PCHObserverGains
+    pg_args = dict(
+        lambda_z=g.number("lambda_z", "N/m", default=D.lambda_z, nonneg=True),
+        Lambda2=tuple(g.vector("Lambda2", 3, "N m/rad", default=list(D.Lambda2))),
+        D_o1=g.number("D_o1", default=D.D_o1, nonneg=True),
+        D_o2=tuple(g.vector("D_o2", 3, default=list(D.D_o2))),
+        D_o3=tuple(g.vector("D_o3", 6, default=list(D.D_o3))))
+    for key, lo, what in (("Lambda2", 0.0, ">= 0"), ("D_o2", 0.0, ">= 0"), ("D_o3", None, "> 0")):
+        v = np.array(pg_args[key])
+        if (v < 0).any() if lo is not None else (v <= 0).any():
+            raise g.error(key, f"every element must be {what}, got {list(pg_args[key])}")
     try:
-        pg = PCHObserverGains(
-            lambda_z=g.number("lambda_z", "N/m", default=PCHObserverGains.lambda_z),
-            Lambda2=tuple(g.vector("Lambda2", 3, "N m/rad", default=list(PCHObserverGains.Lambda2))),
-            D_o1=g.number("D_o1", default=PCHObserverGains.D_o1),
-            D_o2=tuple(g.vector("D_o2", 3, default=list(PCHObserverGains.D_o2))),
-            D_o3=tuple(g.vector("D_o3", 6, default=list(PCHObserverGains.D_o3))))
-    except ConfigError:
-        raise
+        pg = PCHObserverGains(**pg_args)
     except ValueError as exc:
-        raise g.error("D_o3", str(exc)) from None
+        raise sec.error("gains", f"invalid observer gains: {exc}") from None
     pch = PCHObserver(model, pg, eta0, nu0, t0)
     if kind == "pch":
         return pch
-    fg = sec.section("fusion", default={})
+    fg = sec.section("fusion", default={}).check_keys(FUSION_KEYS)
     return FusedObserver(pch, FusedGains(
         drift_accel_psd=fg.number("drift_accel_psd", default=FusedGains.drift_accel_psd, nonneg=True),
         pos_psd=fg.number("pos_psd", default=FusedGains.pos_psd, nonneg=True),
