@@ -16,20 +16,42 @@ from vehicle.config import ConfigError
 from .scenario import load_scenario
 
 
+def parse_set(text: str, name: str = "--set") -> dict:
+    """The JSON object of a ``--set`` option (merged into the scenario), or a ConfigError."""
+    try:
+        over = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{name}: not valid JSON ({exc.msg})") from None
+    if not isinstance(over, dict):
+        raise ConfigError(f"{name}: expected a JSON object, got {text!r}")
+    return over
+
+
+def config_error(exc: ConfigError) -> int:
+    """Print a configuration error as the one line it is (no traceback, no wrapping); exit 2."""
+    print(f"config error: {exc}", flush=True)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="auv-sim", description=__doc__)
     ap.add_argument("scenario", type=Path, help="scenario YAML (configs/scenarios/...)")
     ap.add_argument("--out", type=Path, default=None,
                     help="output folder (default runs/<scenario name>)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--duration", type=float, default=None, help="override the scenario duration (s)")
+    ap.add_argument("--set", dest="overrides", default="{}",
+                    help='JSON object merged into the scenario, e.g. \'{"reference": {"t_ramp": 5}}\'')
     args = ap.parse_args(argv)
     con = Console()
     try:
-        sc = load_scenario(args.scenario)
+        over = parse_set(args.overrides)
+        if args.duration is not None:
+            over["duration"] = args.duration
+        sc = load_scenario(args.scenario, over)   # validates the whole run
     except ConfigError as exc:
-        con.print(f"[red]config error:[/red] {exc}")
-        return 2
-    from .run import run_scenario, summary  # after config validation: numba import is slow
+        return config_error(exc)
+    from .run import run_scenario, summary
 
     con.print(f"[bold]{sc.name}[/bold]: {sc.description}")
     closed = sc.controller is not None

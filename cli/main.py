@@ -44,7 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     mod = import_module(COMMANDS[name][0])
     sys.argv = [f"auv {name}", *rest]
-    return mod.main(rest)
+    from vehicle.config import ConfigError
+    try:
+        return mod.main(rest)
+    except ConfigError as exc:         # the subcommands report their own; this is the last edge
+        print(f"auv {name}: config error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -188,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from batch.scenario import load_scenario
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         if not isinstance(over, dict):
             raise ValueError("expected a JSON object")
     except ValueError as exc:
-        con.print(f"[red]--set:[/red] {exc}")
+        con.print(f"[red]--set:[/red] {escape(str(exc))}", soft_wrap=True)
         return 2
     if args.observer:
         from batch.scenario import merge
@@ -212,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
             sc = load_scenario(args.scenario, over)
         check_hil_scenario(sc)
     except ConfigError as exc:
-        con.print(f"[red]config error:[/red] {exc}")
+        con.print(f"[red]config error:[/red] {escape(str(exc))}", soft_wrap=True)   # one line
         return 2
     out = args.out or Path("runs") / f"{sc.name}-hil"
     timeout = args.timeout or (sc.duration * 3 + 120 if args.clock == "realtime" else sc.duration + 300)

@@ -117,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--key", type=Path, default=None, help="MAVLink 2 signing key file")
     args = ap.parse_args(argv)
     from rich.console import Console
+    from rich.markup import escape
     con = Console()
     name = args.target.stem
     out = args.out or Path("runs") / f"{name}-run"
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         sc, sc_path, over, mission_file, origin, plant_mission = resolve(
             args.target, args.spacing, out, args.observer)
     except (ConfigError, ValueError) as exc:
-        con.print(f"[red]error:[/red] {exc}")
+        con.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)   # one line
         return 2
     out.mkdir(parents=True, exist_ok=True)
     wall_bound = args.timeout or (sc.duration * 1.5 + 300 if args.clock == "realtime" else sc.duration + 300)

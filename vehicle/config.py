@@ -109,6 +109,10 @@ class Section:
     def error(self, key: str, msg: str) -> ConfigError:
         return ConfigError(f"{self.source}: {self._key(key)}: {msg}")
 
+    def invalid(self, msg: str) -> ConfigError:
+        """An error about the section as a whole (e.g. gains that do not go together)."""
+        return ConfigError(f"{self.source}: {self.path or '<top>'}: {msg}")
+
     def has(self, key: str) -> bool:
         return key in self.data
 

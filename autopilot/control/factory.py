@@ -61,5 +61,5 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
     except ConfigError:
         raise
     except ValueError as exc:
-        raise sec.error("type", f"invalid {kind} gains: {exc}") from None
+        raise sec.invalid(f"invalid {kind} gains: {exc}") from None
     return SafeController(inner)

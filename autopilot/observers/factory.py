@@ -34,8 +34,8 @@ FUSION_KEYS = ("drift_accel_psd", "pos_psd", "gate_chi2")
 
 def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
     kind = sec.string("type", choices=TYPES)
-    sec.check_keys(KEYS[kind], f" for a {kind} observer")
-    g = sec.section("gains", default={}).check_keys(GAIN_KEYS[kind], f" for a {kind} observer")
+    sec.check_keys(KEYS[kind], f" for the {kind} observer")
+    g = sec.section("gains", default={}).check_keys(GAIN_KEYS[kind], f" for the {kind} observer")
     if kind == "ekf":
         return EKF(model, EKFGains(), eta0, nu0, t0)
     if kind == "lyapunov":
@@ -64,7 +64,7 @@ def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.
     try:
         pg = PCHObserverGains(**pg_args)
     except ValueError as exc:
-        raise sec.error("gains", f"invalid observer gains: {exc}") from None
+        raise g.invalid(f"invalid {kind} observer gains: {exc}") from None
     pch = PCHObserver(model, pg, eta0, nu0, t0)
     if kind == "pch":
         return pch

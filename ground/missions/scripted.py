@@ -23,8 +23,8 @@ current_change, thruster_failure, sensor_dropout) or ``ground`` (gcs_link_loss);
 
 Loading checks everything and raises one MissionFileError naming the file, the line and the
 key path (``harbour_box.yaml: line 14, events[2].untill: unknown key (did you mean 'until'?)``):
-unknown keys, types and ranges, t >= 0, until > t, events before ``duration``, thruster names
-against the scenario's vehicle, and no two events of the same kind on the same target (thruster
+unknown keys, types and ranges, t >= 0, until > t, events before ``duration``, the scenario
+file in full (as ``auv sim`` loads it), thruster names against the scenario's vehicle, and no two events of the same kind on the same target (thruster
 or sensor) overlapping in time. Two different thrusters may fail at once.
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 import yaml
 
-from vehicle.config import ConfigError, _Loader, load_yaml
+from vehicle.config import ConfigError, _Loader
 from vehicle.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_MISSION,
                              NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem, Origin)
 
@@ -401,24 +401,18 @@ def load_mission(path: str | Path) -> ScriptedMission:
 
 
 def _scenario(c: _Ctx, top: dict, base: Path) -> tuple[Path, tuple[str, ...]]:
+    """The scenario file, validated in full (batch.scenario.load_scenario), and its vehicle's
+    thruster names."""
+    from batch.scenario import load_scenario
     rel = c.string(top, "scenario", "")
     sp = (base / rel).resolve()
     if not sp.is_file():
         raise c.error("scenario", f"file not found: {sp}")
     try:
-        sdata = load_yaml(sp)
-        vname = sdata.get("vehicle")
-        if not isinstance(vname, str):
-            raise ConfigError(f"{sp.name}: vehicle: missing (a vehicle file)")
-        vp = (sp.parent / vname).resolve()
-        if not vp.is_file():
-            raise ConfigError(f"{sp.name}: vehicle: file not found: {vp}")
-        vdata = load_yaml(vp)
+        sc = load_scenario(sp)
     except ConfigError as exc:
         raise c.error("scenario", f"bad scenario: {exc}") from None
-    names = tuple(str(t.get("name", i)) if isinstance(t, dict) else str(i)
-                  for i, t in enumerate(vdata.get("thrusters") or []))
-    return sp, names
+    return sp, tuple(sc.vehicle.thrusters.names)
 
 
 def _waypoints(c: _Ctx, top: dict, origin: Origin) -> tuple[Waypoint, ...]:
