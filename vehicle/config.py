@@ -67,6 +67,10 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
 def unknown_key(key: Any, allowed: Sequence[str], what: str = "", noun: str = "key") -> str:
     """``unknown key (did you mean 'q_ang'?)``, or the list of known keys if none is close."""
     close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
+    if not close:                        # a shortened key: 'drag' for 'drag_scale'
+        k = str(key).lower()
+        close = [a for a in allowed if a.lower().startswith(k) or k.startswith(a.lower())][:2]
+        close = close if len(close) == 1 else []
     if close:
         hint = f"did you mean {close[0]!r}?"
     elif allowed:

@@ -30,7 +30,7 @@ def build_reference(sec: Section, duration: float):
         pts = sec.raw("points")
         if not isinstance(pts, list) or len(pts) < 2:
             raise sec.error("points", "expected a list of at least two [x, y, z] points (m)")
-        P = np.array([Section({"p": p}, sec.source, f"{sec.path}.points[{i}]").vector("p", 3, "m")
+        P = np.array([Section({f"points[{i}]": p}, sec.source, sec.path).vector(f"points[{i}]", 3, "m")
                       for i, p in enumerate(pts)])
         try:
             return Waypoints(P, sec.number("speed", "m/s", positive=True))
@@ -57,9 +57,6 @@ def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
     controller section: ``los_look_ahead``, ``los_min_distance``); the trajectory otherwise."""
     if controller.string("type") != "underactuated_pch":
         return TrajectoryGuidance(trajectory)
-    try:
-        los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
-                          controller.number("los_min_distance", "m", default=0.5, positive=True))
-    except ValueError as exc:
-        raise controller.error("los_look_ahead", str(exc)) from None
+    los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
+                      controller.number("los_min_distance", "m", default=0.5, positive=True))
     return LOSGuidance(trajectory, los)

@@ -46,6 +46,9 @@ def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.
             depth_rates=tuple(g.vector("depth_rates", 3, "1/s", default=list(d.depth_rates))),
             att_rate=g.number("att_rate", "1/s", default=d.att_rate, positive=True),
             bias_T=g.number("bias_T", "s", default=d.bias_T, positive=True))
+        for key in ("fix_rates", "depth_rates"):
+            if min(getattr(lg, key)) <= 0:
+                raise g.error(key, f"decay rates must be > 0 1/s (a stable observer), got {list(getattr(lg, key))}")
         try:
             return LyapunovObserver(model, lg, eta0, nu0, t0)
         except (ValueError, np.linalg.LinAlgError) as exc:
