@@ -2,12 +2,17 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 import yaml
 
+from batch import cli as sim_cli
+from batch import reproduce
+from cli import main as auv
 from tests.conftest import ROOT
 
 
@@ -44,14 +49,6 @@ def test_auv_sim_reports_config_errors(tmp_path):
 # -------------------------------------------------------------- bad input, as a user types it
 # Each mistake goes through the real command line and must end in ONE line naming the file and
 # the dotted key, exit code 2, no traceback, and nothing run.
-
-import copy  # noqa: E402
-
-import pytest  # noqa: E402
-
-from batch import cli as sim_cli  # noqa: E402
-from batch import reproduce  # noqa: E402
-from cli import main as auv  # noqa: E402
 
 SCEN = ROOT / "configs" / "scenarios"
 VEHICLE = str(ROOT / "configs" / "vehicles" / "mares.yaml")
@@ -145,7 +142,7 @@ def test_invalid_yaml_and_bad_set_are_one_line(tmp_path, capsys):
     assert sim_cli.main([str(p)]) == 2
     assert "s.yaml: not valid YAML at line" in one_line(capsys.readouterr().out)
     p = scenario(tmp_path)
-    assert sim_cli.main([str(p), "--set", '{"duration": 20'] ) == 2
+    assert sim_cli.main([str(p), "--set", '{"duration": 20']) == 2
     assert "--set: not valid JSON" in one_line(capsys.readouterr().out)
     assert sim_cli.main([str(p), "--set", '{"controller": {"qang": 1}}']) == 2
     assert "controller.qang: unknown key" in one_line(capsys.readouterr().out)
@@ -163,7 +160,7 @@ def test_a_valid_scenario_without_its_fix_is_accepted(tmp_path):
 def test_a_mistake_is_one_line_from_a_real_auv_sim_process(tmp_path):
     p = scenario(tmp_path, MISTAKES["unknown nested key"][0])
     proc = subprocess.run([sys.executable, "-m", "cli.main", "sim", str(p)], capture_output=True,
-                          text=True, timeout=120, cwd=ROOT, env={**__import__("os").environ, "COLUMNS": "40"})
+                          text=True, timeout=120, cwd=ROOT, env={**os.environ, "COLUMNS": "40"})
     assert proc.returncode == 2
     line = one_line(proc.stdout + proc.stderr)               # not wrapped at 40 columns
     assert line.endswith("s.yaml: controller.qang: unknown key for underactuated_pch (did you mean 'q_ang'?)")

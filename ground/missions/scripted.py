@@ -38,6 +38,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 import yaml
 
+from autopilot.guidance.factory import KEYS as REFERENCE_KEYS
 from vehicle.config import ConfigError, _Loader
 from vehicle.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_MISSION,
                              NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem, Origin)
@@ -353,8 +354,8 @@ def _compose(text: str, name: str) -> tuple[Any, dict[str, int]]:
 TOP_KEYS = ("name", "description", "scenario", "origin", "duration", "waypoints", "trajectory",
             "return_to_launch", "events")
 WAYPOINT_KEYS = ("x", "y", "lat", "lon", "depth", "speed", "loiter_s")
-TRAJ_COMMON = ("type", "center", "radius", "v_max", "t_ramp", "path_duration", "phase_deg")
-TRAJ_KEYS = {"circle": TRAJ_COMMON + ("depth",), "helix": TRAJ_COMMON + ("z0", "slope", "z_max")}
+# a trajectory takes the keys of a scenario's reference section of the same type
+TRAJ_KEYS = {kind: REFERENCE_KEYS[kind] for kind in ("circle", "helix")}
 EVENT_KEYS = {"beacon_outage": ("t", "type", "until"),
               "current_change": ("t", "type", "B", "b_max", "velocity_ned"),
               "thruster_failure": ("t", "type", "thruster", "until"),
