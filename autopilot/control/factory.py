@@ -1,7 +1,13 @@
-"""Build a controller from a scenario's ``controller`` section (gains from configs/)."""
+"""Build a controller from a scenario's ``controller`` section (gains from configs/).
+
+The keys each type takes are the tuples below, next to the code that reads them; an unknown key
+is a one-line error with the closest known key (``controller.qang: unknown key for
+underactuated_pch (did you mean 'q_ang'?)``).
+"""
 from __future__ import annotations
 
 
+from autopilot.guidance.factory import LOS_KEYS
 from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
@@ -12,15 +18,25 @@ from .underactuated import DOF, UnderactuatedGains, UnderactuatedPCH
 from .underactuated_bounded import BoundedShaping, BoundedUnderactuatedPCH
 
 TYPES = ("pch", "underactuated_pch", "backstepping")
-# thesis: eq 5.15 as designed; bounded: the saturation-aware form (underactuated_bounded.py)
-UNDERACTUATED_FORMS = ("thesis", "bounded")
+UNDERACTUATED_FORMS = ("thesis", "bounded")      # the thesis law as printed, or the bounded form
+
+COMMON_KEYS = ("type", "rate")                   # rate (Hz) is read by batch/scenario.py
+KEYS: dict[str, tuple[str, ...]] = {
+    "pch": COMMON_KEYS + ("Q_hat", "D_a", "form", "gamma", "l2_sign", "adaptive"),
+    "underactuated_pch": COMMON_KEYS + ("actuated", "q_pos", "q_ang", "D_a", "form", "bounded", "pacing") + LOS_KEYS,
+    "backstepping": COMMON_KEYS + ("k_e", "K_phi", "K_z2", "delta", "fd_eps"),
+}
+ADAPTIVE_KEYS = ("Q", "phi_form", "theta0")      # controller.adaptive (pch only)
+BOUNDED_KEYS = ("alpha", "beta", "heave_share", "surge_share", "d_speed", "u_min", "u_max")
+PACING_KEYS = ("d0", "d1", "rho_min")            # controller.pacing (read by guidance/factory.py)
 
 
 def build_controller(sec: Section, model: VehicleModel) -> SafeController:
     kind = sec.string("type", choices=TYPES)
+    sec.check_keys(KEYS[kind], f" for {kind}")
     try:
         if kind == "pch":
-            ad = sec.section("adaptive") if sec.has("adaptive") else None
+            ad = sec.section("adaptive").check_keys(ADAPTIVE_KEYS) if sec.has("adaptive") else None
             gains = PCHGains(
                 Q_hat=sec.vector("Q_hat", 6), D_a=sec.vector("D_a", 6),
                 form=sec.string("form", default="literal", choices=FORMS),
@@ -33,18 +49,20 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
         elif kind == "underactuated_pch":
             act = sec.raw("actuated", default=["surge", "heave", "pitch", "yaw"])
             if not isinstance(act, list) or any(a not in DOF for a in act):
-                raise sec.error("actuated", f"expected a list of axes from {list(DOF)}")
+                raise sec.error("actuated", f"expected a list of axes from {list(DOF)}, got {act!r}")
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
                 D_a=sec.vector("D_a", 6), actuated=tuple(act))
             form = sec.string("form", default="thesis", choices=UNDERACTUATED_FORMS)
             if form == "bounded":
-                b = sec.section("bounded", default={})
+                b = sec.section("bounded", default={}).check_keys(BOUNDED_KEYS)
                 d = BoundedShaping()
                 shaping = BoundedShaping(
                     alpha=b.number("alpha", default=d.alpha, positive=True, hi=1.0),
                     beta=b.number("beta", default=d.beta, positive=True, hi=1.0),
                     heave_share=b.number("heave_share", default=d.heave_share, positive=True, hi=1.0),
+                    surge_share=b.number("surge_share", default=d.surge_share, positive=True, hi=1.0),
+                    d_speed=b.number("d_speed", "N s/m", default=d.d_speed, nonneg=True),
                     u_min=b.number("u_min", "m/s", default=d.u_min, positive=True),
                     u_max=b.number("u_max", "m/s", default=d.u_max, positive=True))
                 inner = BoundedUnderactuatedPCH(model, gains, shaping)
@@ -59,5 +77,5 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
     except ConfigError:
         raise
     except ValueError as exc:
-        raise sec.error("type", f"invalid {kind} gains: {exc}") from None
+        raise sec.invalid(f"invalid {kind} gains: {exc}") from None
     return SafeController(inner)
