@@ -28,7 +28,6 @@ KEYS: dict[str, tuple[str, ...]] = {
 }
 ADAPTIVE_KEYS = ("Q", "phi_form", "theta0")      # controller.adaptive (pch only)
 BOUNDED_KEYS = ("alpha", "beta", "heave_share", "surge_share", "d_speed", "u_min", "u_max")
-PACING_KEYS = ("d0", "d1", "rho_min")            # controller.pacing (read by guidance/factory.py)
 
 
 def build_controller(sec: Section, model: VehicleModel) -> SafeController:

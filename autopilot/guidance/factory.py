@@ -52,24 +52,20 @@ def build_reference(sec: Section, duration: float):
                  z_max=z_max)
 
 
+PACING_KEYS = ("d0", "d1", "rho_min")   # controller.pacing, the bounded law's path clock
+
+
 def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
     """LOS attitude for the underactuated laws of chapter 5 (its guard parameters live in the
     controller section: ``los_look_ahead``, ``los_min_distance``); the trajectory otherwise."""
     if controller.string("type") != "underactuated_pch":
         return TrajectoryGuidance(trajectory)
-    try:
-        los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
-                          controller.number("los_min_distance", "m", default=0.5, positive=True))
-    except ValueError as exc:
-        raise controller.error("los_look_ahead", str(exc)) from None
+    los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
+                      controller.number("los_min_distance", "m", default=0.5, positive=True))
     pacing = None
     if controller.string("form", default="thesis") == "bounded":   # the bounded law's path clock
-        from autopilot.control.factory import PACING_KEYS
         pc = controller.section("pacing", default={}).check_keys(PACING_KEYS)
-        try:
-            pacing = Pacing(pc.number("d0", "m", default=3.0, nonneg=True),
-                            pc.number("d1", "m", default=4.0, positive=True),
-                            pc.number("rho_min", default=0.1, positive=True, hi=1.0))
-        except ValueError as exc:
-            raise controller.error("pacing", str(exc)) from None
+        pacing = Pacing(pc.number("d0", "m", default=3.0, nonneg=True),
+                        pc.number("d1", "m", default=4.0, positive=True),
+                        pc.number("rho_min", default=0.1, positive=True, hi=1.0))
     return LOSGuidance(trajectory, los, pacing)
