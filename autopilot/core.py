@@ -127,6 +127,9 @@ class Autopilot:
             if th is not None:
                 self._theta_shape = np.shape(th)
             rec["theta_hat"] = th if th is not None else np.full(self._theta_shape, np.nan)
+        pacing = getattr(self.guidance, "pacing", None)
+        if pacing is not None:                               # the bounded law's path clock
+            rec["path_slip"] = pacing.slip
         self.log.append(**rec)
         return u
 
