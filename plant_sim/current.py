@@ -46,7 +46,7 @@ class OceanCurrent:
         self.cfg = cfg
         self.velocity_ned = cfg.velocity_ned.copy()
         self._gm = GaussMarkov(cfg.T, cfg.B, rng, b0=cfg.b0, b_max=cfg.b_max)
-        self._active = bool(np.any(cfg.B))
+        self._idle = not (np.any(cfg.B) or np.any(cfg.b0))   # b stays 0 for ever: skip the steps
 
     @property
     def b(self) -> np.ndarray:
@@ -63,7 +63,7 @@ class OceanCurrent:
                 raise ValueError(f"current B: noise gains must be >= 0, got {B}")
             gm.B = B
             gm._h = None                          # GaussMarkov recomputes its step sd from B
-            self._active = bool(np.any(B))
+            self._idle = not (np.any(B) or np.any(gm.b))
         if b_max is not None:
             b_max = _vec(b_max, 6, "b_max")
             if np.any(b_max < 0):
@@ -76,7 +76,9 @@ class OceanCurrent:
                            velocity_ned=self.velocity_ned.copy())
 
     def step(self, h: float) -> np.ndarray:
-        if not self._active:
+        """Advance b by h seconds (eq 2.16) and return it. With B = 0 a non-zero bias still
+        decays as b0 e^{-t/T}; only a bias that is zero with B = 0 is left untouched."""
+        if self._idle:
             return self._gm.b
         return self._gm.step(h)
 
