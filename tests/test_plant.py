@@ -72,16 +72,21 @@ def test_looping_through_pitch_90_deg(mares):
 
 
 def test_thrusters_saturate_and_lag(mares):
+    """Each thruster force follows the first-order lag towards its *saturated* command,
+    f(t) = sat(u) (1 - e^{-t/T}); the applied force is tau = B_T f, worked out here by hand from
+    the MARES layout (tails at y = -+0.11 m along x, verticals at x = +-0.5 m along z)."""
     thr = mares.params.thrusters
     plant = Plant(mares, dt=0.005)
     res = simulate(plant, 1.0, np.array([100.0, -100.0, 10.0, 0.0]))
-    assert res.thrust[:, 0].max() <= thr.f_max + 1e-9
-    assert res.thrust[:, 1].min() >= thr.f_min - 1e-9
+    assert (thr.f_max, thr.f_min, thr.time_constant) == (51.0, -40.0, 0.1)   # the values used below
+    lag = 1.0 - np.exp(-res.t / 0.1)
+    # saturate, then lag (lag-then-clip would reach 51 N after 0.07 s, not ~63 % of it at T)
+    assert np.allclose(res.thrust, np.outer(lag, [51.0, -40.0, 10.0, 0.0]), rtol=1e-6, atol=1e-9)
     i_tau = int(round(thr.time_constant / plant.dt))
     assert res.thrust[i_tau, 2] == pytest.approx(10.0 * (1 - np.exp(-1)), rel=1e-3)  # 63 % at T
-    assert res.thrust[-1, 0] == pytest.approx(thr.f_max, rel=1e-3)
-    assert np.allclose(res.tau[-1], thr.B_T @ res.thrust[-1])
-    assert res.tau[-1, 1] == 0.0 and res.tau[-1, 3] == 0.0    # sway and roll unactuated
+    #                 X = f1 + f2   Y  Z = f3 + f4  K  M = -0.5 f3 + 0.5 f4  N = 0.11 (f1 - f2)
+    tau_hand = np.array([51.0 - 40.0, 0.0, 10.0, 0.0, -0.5 * 10.0, 0.11 * (51.0 + 40.0)])
+    assert np.allclose(res.tau, np.outer(lag, tau_hand), rtol=1e-6, atol=1e-9)
 
 
 def test_thruster_configuration_matrix(mares):
@@ -128,6 +133,21 @@ def test_gauss_markov_bias_statistics_and_seed():
     assert rho == pytest.approx(np.exp(-1), abs=0.1)
     gm2 = GaussMarkov(T, B, np.random.default_rng(3))
     assert np.array_equal(gm2.step(0.05), xs[0])
+
+
+def test_current_bias_without_noise_decays_with_T(mares):
+    """B = 0, b0 != 0: eq 2.16 reduces to b_dot = -b / T, so b(t) = b0 e^{-t/T} (it used to stay
+    at b0 because the process was only stepped when B had a non-zero entry)."""
+    T = np.array([5.0, 10.0, 20.0, 1.0, 1.0, 40.0])
+    b0 = np.array([3.0, -2.0, 1.0, 0.0, 0.0, 0.5])
+    cur = CurrentConfig(T=T, B=np.zeros(6), b0=b0, b_max=np.full(6, 1e9), velocity_ned=np.zeros(3))
+    res = simulate(Plant(mares, dt=0.005, actuator="ideal", current=cur, seed=1), 20.0, np.zeros(6))
+    expected = b0 * np.exp(-res.t[:, None] / T)
+    assert np.allclose(res.b, expected, rtol=1e-6, atol=1e-12)
+    assert res.b[-1, 0] == pytest.approx(3.0 * np.exp(-4.0), rel=1e-6)     # 4 time constants
+    still = simulate(Plant(mares, dt=0.005, actuator="ideal", current=CurrentConfig.none()), 1.0,
+                     np.zeros(6))
+    assert np.all(still.b == 0.0)                                          # no bias: none appears
 
 
 def test_plant_current_bias_is_seeded_and_clamped(mares):
