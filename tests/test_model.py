@@ -65,9 +65,20 @@ def test_J1_orthogonal(eta2):
 @settings(max_examples=100, deadline=None)
 @given(safe_angles)
 def test_J_inverse(eta2):
+    """J_inv is a two-sided inverse of J, and its angular block maps Euler-angle rates to the
+    body rates of the rotation itself: omega = vee(J1^T dJ1/dt), by finite differences of J1
+    only (independent of J2, so a J2 / J2_inv pair wrong in the same way would not pass)."""
     eta = np.array([1.0, -2.0, 3.0, *eta2])
     assert np.allclose(J(eta) @ J_inv(eta), np.eye(6), atol=1e-9)
-    assert np.allclose(J(eta) @ np.linalg.inv(J(eta)), np.eye(6), atol=1e-8)
+    assert np.allclose(J_inv(eta) @ J(eta), np.eye(6), atol=1e-9)
+    rates = np.array([0.3, -0.2, 0.5])                     # Euler-angle rates
+    h = 1e-6
+    dR = (J1(eta[3:] + h * rates) - J1(eta[3:] - h * rates)) / (2 * h)
+    W = J1(eta[3:]).T @ dR                                 # S(omega), body frame
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    nu = J_inv(eta) @ np.concatenate([[0.4, -0.1, 0.2], rates])
+    assert np.allclose(nu[3:], omega, atol=1e-7)
+    assert np.allclose(nu[:3], J1(eta[3:]).T @ [0.4, -0.1, 0.2], atol=1e-12)
 
 
 @settings(max_examples=100, deadline=None)
