@@ -191,14 +191,34 @@ def test_adaptive_literal_drifts_tracking_stays_bounded(mares_params, mares):
 
 
 def test_underactuated_never_commands_sway_or_roll(mares):
-    g = UnderactuatedGains(5.0, 50.0, np.array([5.0, 0, 40, 0, 30, 30]))
+    """The law's tau (before allocation) is eq 5.15 on the actuated rows and exactly zero on sway
+    and roll, although the full right-hand side is not zero there; the allocation then gives
+    thruster forces that reproduce the actuated rows (and zero on heave in the 3-DOF form)."""
+    D_a = np.array([5.0, 0, 40, 0, 30, 30])
+    g = UnderactuatedGains(5.0, 50.0, D_a)
     c = UnderactuatedPCH(mares, g)
     traj = Helix((0, 0), 20.0, 25.0, 0.0, SpeedProfile(1.0, 30.0, 300.0))
-    eta = np.array([15.0, -5.0, 22.0, 0.05, 0.1, 0.3])
+    eta = np.array([-2.5, 18.7, 24.5, 0.05, -0.05, 3.1])             # ~1.5 m off the helix at t = 50 s
+    nu = np.array([0.5, 0.1, 0.0, 0.02, 0.0, 0.01])
     _, desired = LOSGuidance(traj, LineOfSight())(50.0, eta)
-    out = c.step(50.0, eta, np.array([0.5, 0.1, 0.0, 0.02, 0.0, 0.01]), desired, 0.02)
-    assert out.tau[1] == 0.0 and out.tau[3] == 0.0
+    out = c.step(50.0, eta, nu, desired, 0.02)
     assert out.eta_d[3] == pytest.approx(0.05)                      # phi_d = phi
+    eta_t = eta - out.eta_d
+    eta_t[3:] = (eta_t[3:] + np.pi) % (2 * np.pi) - np.pi
+    Q_hat = np.array([5.0, 5, 5, 50, 50, 50])
+    full = mares.g(eta) - D_a * nu - J(eta).T @ (Q_hat * eta_t)      # eq 5.15, every row
+    act = [0, 2, 4, 5]
+    assert abs(full[1]) > 1e-3 and abs(full[3]) > 1e-3              # there is something to drop
+    assert np.allclose(out.tau[act], full[act], rtol=1e-12, atol=1e-12)
+    assert out.tau[1] == 0.0 and out.tau[3] == 0.0
+    thr = mares.params.thrusters
+    f = PriorityAllocator(thr, act)(out.tau)
+    assert np.all(f < thr.f_max) and np.all(f > thr.f_min)          # unsaturated at this state
+    assert np.allclose((thr.B_T @ f)[act], full[act], atol=1e-9)
+    f3 = PriorityAllocator(thr, [0, 4, 5])(full)                     # 3-DOF: heave not actuated
+    tau3 = thr.B_T @ f3
+    assert abs(full[2]) > 1e-3 and tau3[2] == pytest.approx(0.0, abs=1e-9)
+    assert np.allclose(tau3[[0, 4, 5]], full[[0, 4, 5]], atol=1e-9)
     with pytest.raises(ValueError, match="eq 5.19"):
         UnderactuatedGains(5.0, 50.0, np.array([5.0, 1.0, 40, 0, 30, 30]))
 
@@ -250,8 +270,22 @@ def test_backstepping_z1_dynamics_eq_3_11_corrected(mares_params):
     h = f1 - M1 @ (R.T @ r.eta_ddot[:3]) + k.k_e * z - k.k_e ** 2 * np.linalg.solve(M1, e)
     rhs = S(M1 @ z) @ nu[3:] + Gamma @ nu[3:] + np.array([tau[0], 0, 0]) + h
     assert np.allclose(M1 @ z1_dot, rhs, atol=1e-6)
-    printed = S(M1 @ z) + Gamma + np.array([tau[0], 0, 0]) + h     # without nu2 (eq 3.11 as printed)
-    assert not np.allclose(M1 @ z1_dot, printed @ np.ones(3) if printed.ndim == 2 else printed, atol=1e-2)
+    # The printed eq 3.11 (S(M1 z1) + Gamma without nu2) is a matrix, not a force; the terms the
+    # missing nu2 multiplies are a large part of M1 z1_dot at this state, so they matter.
+    nu2_terms = (S(M1 @ z) + Gamma) @ nu[3:]
+    assert np.linalg.norm(nu2_terms) > 0.2 * np.linalg.norm(M1 @ z1_dot)
+    # The controller's alpha (eq 3.16) is built on the corrected form: with its own output
+    # applied (u1 = alpha_1), M1 z1_dot = S(M1 phi) nu2 + B[:, (q, r)] z2 - M1^-1 e - M1^-1 K_phi phi,
+    # z2 = (q, r) - alpha_{2,3} (eq 3.18); the roll column of B multiplies the measured p.
+    out = bs.step(t, eta, nu, r, 0.002)
+    alpha, phi, B_nu, e_c = bs._alpha(eta, nu, r)
+    assert out.tau[0] == pytest.approx(alpha[0]) and np.allclose(phi, z - k.delta)
+    nd_c = m.nu_dot(eta, nu, out.tau)
+    z1_dot_c = (z1(eta + eps * ed, nu + eps * nd_c, t + eps) - z1(eta - eps * ed, nu - eps * nd_c, t - eps)) / (2 * eps)
+    z2 = nu[4:6] - alpha[1:]
+    M1_inv = np.linalg.inv(M1)
+    closed = S(M1 @ phi) @ nu[3:] + B_nu[:, 1:] @ z2 - M1_inv @ e_c - M1_inv @ (k.K_phi * phi)
+    assert np.allclose(M1 @ z1_dot_c, closed, atol=1e-5 * (1 + np.abs(closed).max()))
 
 
 def test_backstepping_tracks_in_ideal_conditions(mares_params):
