@@ -150,12 +150,6 @@ class VehicleModel:
         """Coriolis-centripetal matrix of the total inertia M (eq 2.11)."""
         return coriolis(self.M, np.asarray(nu, dtype=float))
 
-    def C_RB(self, nu: np.ndarray) -> np.ndarray:
-        return coriolis(self.M_RB, np.asarray(nu, dtype=float))
-
-    def C_A(self, nu: np.ndarray) -> np.ndarray:
-        return coriolis(self.M_A, np.asarray(nu, dtype=float))
-
     # --- eq 2.32 ---------------------------------------------------------------
     def D(self, nu: np.ndarray) -> np.ndarray:
         """Quadratic damping matrix of eq 2.32 (table 2.5 as printed)."""

@@ -24,10 +24,6 @@ class PCHModel:
         self.model = model
         self.G = np.vstack([np.zeros((6, 6)), np.eye(6)])   # eq 4.4
 
-    @staticmethod
-    def split(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return x[:6], x[6:]
-
     def state(self, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
         return np.concatenate([eta, self.model.M @ nu])
 

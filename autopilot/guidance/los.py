@@ -30,10 +30,6 @@ class LineOfSight:
         self._last: tuple[float, float] | None = None
         self.n_guarded = 0
 
-    def reset(self) -> None:
-        self._last = None
-        self.n_guarded = 0
-
     def __call__(self, p: np.ndarray, p_d: np.ndarray, p_d_dot: np.ndarray,
                  psi_now: float) -> tuple[float, float]:
         """Desired (theta_d, psi_d) pointing from p towards the (look-ahead) target."""

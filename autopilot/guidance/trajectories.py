@@ -124,10 +124,6 @@ class Waypoints:
         self.P, self.seg, self.L, self.speed = P, seg, L, float(speed)
         self.s_cum = np.concatenate([[0.0], np.cumsum(L)])
 
-    @property
-    def duration(self) -> float:
-        return float(self.s_cum[-1] / self.speed)
-
     def __call__(self, t: float) -> Reference:
         s = min(max(t, 0.0) * self.speed, self.s_cum[-1])
         i = min(int(np.searchsorted(self.s_cum, s, side="right")) - 1, len(self.L) - 1)
