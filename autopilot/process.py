@@ -22,8 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from bus.inbox import Inbox
 from bus.transport import open_transport
 from bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control

@@ -502,7 +502,7 @@ def test_interrupted_upload_keeps_old_mission(make):
     old = v.commands.mission
     g.drain()
     g.mav.mission_count_send(1, 1, 3, 0)
-    r = g.wait_msg("MISSION_REQUEST_INT", lambda m: m.seq == 0)
+    g.wait_msg("MISSION_REQUEST_INT", lambda m: m.seq == 0)
     g.send_item(0, wp(1, 1, -1))
     g.wait_msg("MISSION_REQUEST_INT", lambda m: m.seq == 1)
     t0 = time.monotonic()                       # then silence: the vehicle asks again, gives up

@@ -48,7 +48,7 @@ from pymavlink.dialects.v20 import common as mav
 from vehicle.mission import MissionItem, Origin
 
 from . import mission_protocol as mp
-from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_CONTINUE, FS_POSHOLD, FS_SURFACE,
+from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_CONTINUE, FS_SURFACE,
                         MODE_NAMES, MODES, GuidedTarget, ParamSpec, ParamTable, VehicleCommands,
                         VehicleState)
 
