@@ -24,8 +24,7 @@ class PriorityAllocator:
     fits, so a large position error cannot use up the tail thrusters' differential (yaw).
     """
 
-    def __init__(self, thrusters: ThrusterGeometry, actuated_idx: list[int],
-                 priority: bool = True) -> None:
+    def __init__(self, thrusters: ThrusterGeometry, actuated_idx: list[int]) -> None:
         B = thrusters.B_T
         self.rows = [i for i in range(6) if np.any(np.abs(B[i]) > 1e-12)]
         missing = [i for i in actuated_idx if i not in self.rows]
@@ -34,15 +33,12 @@ class PriorityAllocator:
         self.actuated = list(actuated_idx)
         self.pinv = np.linalg.pinv(B[self.rows])
         self.f_min, self.f_max = thrusters.f_min, thrusters.f_max
-        self.priority = priority
         self._lo = np.array([1.0 if (i in self.actuated and i < 3) else 0.0 for i in self.rows])
         self._hi = np.array([1.0 if (i in self.actuated and i >= 3) else 0.0 for i in self.rows])
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """Thruster forces (n_thr,) for the requested generalised force."""
         want = tau[self.rows]
-        if not self.priority:
-            return self.pinv @ (want * (self._lo + self._hi))
         f_hi = self.pinv @ (want * self._hi)
         f_lo = self.pinv @ (want * self._lo)
         f = f_hi + f_lo
