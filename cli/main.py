@@ -4,6 +4,8 @@
                               the mission uploaded over MAVLink, armed, flown to the end
     auv sim SCENARIO          one scenario in-process (batch): metrics, histories, plots
     auv reproduce             every thesis scenario, the results table
+    auv campaign CAMPAIGN     a sweep / Monte-Carlo of scenarios on Dask distributed (LocalCluster
+                              on 127.0.0.1 or --scheduler tcp://HOST:8786): runs.csv, summary, plots
     auv hil SCENARIO          plant and autopilot as separate processes (zenoh or CAN frames,
                               realtime or lockstep clock), same outputs as ``auv sim``
     auv plant SCENARIO        the plant simulator process alone (``python -m plant_sim``)
@@ -21,6 +23,7 @@ COMMANDS = {
     "run": ("hil.run", "the whole stack: plant, autopilot, ground station over MAVLink"),
     "sim": ("batch.cli", "run one scenario in-process"),
     "reproduce": ("batch.reproduce", "run every thesis scenario, print the results table"),
+    "campaign": ("batch.campaign.cli", "a sweep / Monte-Carlo of scenarios on Dask distributed"),
     "hil": ("hil.launcher", "plant + autopilot as separate processes over zenoh or CAN"),
     "plant": ("plant_sim.process", "the plant simulator process"),
     "autopilot": ("autopilot.process", "the autopilot process"),

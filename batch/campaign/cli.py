@@ -72,10 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     from .report import plot_envelope, plot_failure_map, rich_table, write_summary
 
     out = args.out or Path("runs") / "campaigns" / c.name
-    table = RunTable(out / "runs.csv", c.columns())
+    table = RunTable(out / "runs.csv", c.columns(), write=not args.dry_run)
     plan = {s.run_id for s in specs}
     done_before = sum(1 for i in table.rows if i in plan)
-    pending = pending_runs(c, specs, table, args.retry_failed, args.limit)
+    pending = pending_runs(c, specs, table, args.retry_failed and not args.dry_run, args.limit)
     con.print(f"[bold]{c.name}[/bold]: {len(c.groups)} groups x {len(specs) // len(c.groups)} "
               f"(axes x seeds) = {len(specs)} runs; {done_before} already in {out / 'runs.csv'}, "
               f"{len(pending)} to run", highlight=False)

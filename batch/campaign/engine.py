@@ -43,7 +43,7 @@ class RunTable:
     """``runs.csv``: one row per run, appended and flushed as results arrive, read back on a
     re-run to skip the runs already done."""
 
-    def __init__(self, path: Path, columns: list[str]) -> None:
+    def __init__(self, path: Path, columns: list[str], write: bool = True) -> None:
         self.path, self.columns = path, columns
         self.rows: dict[str, dict] = {}
         if path.is_file() and path.stat().st_size:
@@ -53,9 +53,9 @@ class RunTable:
                 for r in reader:
                     if r.get("run_id"):
                         self.rows[r["run_id"]] = {k: _parse(r.get(k) or "") for k in columns}
-            if header != columns:          # the campaign's axes changed: rewrite in the new layout
+            if header != columns and write:   # the campaign's axes changed: rewrite in the new layout
                 self._rewrite()
-        else:
+        elif write:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._rewrite()
 

@@ -172,10 +172,8 @@ def plot_envelope(c: Campaign, rows: list[dict], path: Path) -> Path | None:
                     ax.plot([x], [yy], "x", color=col, ms=8, mew=2, transform=trans)
                     ax.text(x, yy, f" {nf}/{len(rs)}", color=col, fontsize=7, va="center", transform=trans)
             if xok:
-                ax.plot(xok, med, "o-", color=col, label=g.name)
+                ax.plot(xok, med, "o-", color=col)
                 ax.fill_between(xok, lo, hi, color=col, alpha=0.2, lw=0)
-            else:
-                ax.plot([], [], "o-", color=col, label=f"{g.name} (all failed)")
         ax.set_xticks(xs, labels)
         ax.set_xlabel(ax_x.name + (" (x base)" if ax_x.mode == "scale" else ""))
         ax.set_title(f"{panel_axis.name} = {pv}" if panel_axis else c.name, fontsize=10)
@@ -183,7 +181,11 @@ def plot_envelope(c: Campaign, rows: list[dict], path: Path) -> Path | None:
     if all_y and max(all_y) > 20 * max(min(all_y), 1e-6):
         axs[0, 0].set_yscale("log")
     axs[0, 0].set_ylabel(f"{metric}\nmedian, p10-p90 band (runs that did not fail)")
-    axs[0, -1].legend(fontsize=8, loc="center right")
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], color=colors[gi % len(colors)], marker="o", label=g.name)
+               for gi, g in enumerate(c.groups)]
+    handles.append(Line2D([], [], color="gray", marker="x", ls="", mew=2, label="failed runs (k/n)"))
+    axs[0, -1].legend(handles=handles, fontsize=8, loc="best")
     fig.suptitle(f"{c.name}: envelope (x = failed runs, k/n)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -227,7 +229,7 @@ def plot_failure_map(c: Campaign, rows: list[dict], path: Path) -> Path | None:
             ax.set_yticks([])
         ax.set_title(g.name, fontsize=10)
     fig.colorbar(im, ax=axs[0, :].tolist(), label="failure rate", shrink=0.9)
-    fig.suptitle(f"{c.name}: failure map (over seeds and other axes)", fontsize=11)
+    fig.suptitle(f"{c.name}: failure map (over seeds and other axes)", fontsize=11, y=1.03)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -70,7 +70,7 @@ def extra_metrics(sc, res, m: dict, capsize: float) -> dict:
 def classify(m: dict, capsize: float) -> str:
     """The run's failure reason, '' when it did not fail."""
     if m.get("diverged_at_s") is not None:
-        return f"diverged at {m['diverged_at_s']:.1f} s"
+        return f"diverged at {m['diverged_at_s']:.3g} s"
     if not m.get("finite", True) or not all(
             math.isfinite(m[k]) for k in ("rms_pos_error_m", "max_abs_roll_rad") if m.get(k) is not None):
         return "non-finite state or metric"

@@ -1,0 +1,230 @@
+"""Campaigns (batch/campaign, ``auv campaign``): validation of campaign files, expansion, and a
+tiny campaign on a LocalCluster of 2 workers (table, resume, failure rows)."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import textwrap
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+import yaml
+
+from batch.campaign import expand, load_campaign
+from batch.campaign.engine import RunTable, dask_client, run_dask
+from vehicle.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+SCEN = ROOT / "configs" / "scenarios"
+CAMPAIGNS = sorted((ROOT / "configs" / "campaigns").glob("*.yaml"))
+
+
+@contextmanager
+def time_limit(seconds: int):
+    """Fail (instead of hanging) when a cluster test takes longer than ``seconds``."""
+    def boom(*_):
+        raise TimeoutError(f"campaign test took longer than {seconds} s")
+    old = signal.signal(signal.SIGALRM, boom)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def write(tmp_path: Path, text: str, name: str = "c.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+TINY = f"""
+name: tiny
+overrides:                         # 12 s runs: ramps of 3 s, metrics over 4-10 s
+  duration: 12.0
+  t_settle: 4.0
+  t_metrics_end: 10.0
+  reference: {{t_ramp: 3.0}}
+seeds: [1]
+groups:
+  - name: pch
+    scenario: {SCEN / "ch5_spiral.yaml"}
+  - name: pch_unstable             # ideal actuator and absurd gains: the plant really diverges
+    scenario: {SCEN / "ch5_spiral.yaml"}
+    overrides:
+      plant: {{actuator: ideal}}
+      controller: {{q_pos: 1.0e9, q_ang: 1.0e9}}
+axes:
+  - name: current_scale
+    scale: [current.gauss_markov.B, current.gauss_markov.b_max]
+    values: [0.5, 1.5]
+  - name: added_mass_scale         # -1 is invalid: those runs become config-error rows
+    set: true_vehicle.added_mass_scale
+    values: [1.0, -1.0]
+"""
+
+
+def read_rows(path: Path) -> tuple[list[str], list[dict]]:
+    with path.open(newline="") as f:
+        r = csv.DictReader(f)
+        return list(r.fieldnames or []), list(r)
+
+
+# ------------------------------------------------------------------------- the tiny campaign
+def test_tiny_campaign_on_local_cluster_rows_failures_and_resume(tmp_path, capsys):
+    from batch.campaign.cli import main
+    camp = write(tmp_path, TINY)
+    out = tmp_path / "out"
+    c = load_campaign(camp)
+    with time_limit(240):
+        assert main([str(camp), "--out", str(out), "--workers", "2", "--no-plots"]) == 0
+    first = capsys.readouterr().out
+    assert "LocalCluster: 2 worker processes" in first and "http://127.0.0.1:" in first
+    header, rows = read_rows(out / "runs.csv")
+    assert header == c.columns()
+    assert len(rows) == c.n_runs == 8
+    assert len({r["run_id"] for r in rows}) == 8
+    assert {r["group"] for r in rows} == {"pch", "pch_unstable"}
+    assert sorted((r["group"], float(r["current_scale"]), float(r["added_mass_scale"])) for r in rows) == \
+        sorted((g, k, a) for g in ("pch", "pch_unstable") for k in (0.5, 1.5) for a in (1.0, -1.0))
+    assert all(r["seed"] == "1" for r in rows)
+    for r in rows:
+        if float(r["added_mass_scale"]) < 0:        # invalid config: a row naming the error
+            assert r["failure"].startswith("config error:"), r
+            assert "added_mass_scale" in r["failure"] and "must be > 0" in r["failure"]
+            assert r["rms_pos_error_m"] == ""
+        elif r["group"] == "pch_unstable":          # real divergence of the plant
+            assert r["failure"].startswith("diverged at"), r
+            assert float(r["diverged_at_s"]) < 1.0
+        else:                                      # the runs that worked: finite, plausible
+            assert r["failure"] == "", r
+            rms = float(r["rms_pos_error_m"])
+            assert 0.0 < rms < 30.0                 # starts ~10 m off the helix, 12 s run
+            assert float(r["max_pos_error_m"]) >= rms
+            assert 0.0 <= float(r["max_abs_roll_rad"]) < math.pi / 2
+            assert float(r["max_abs_roll_rad"]) >= float(r["max_abs_roll_rad_after_settle"])
+            assert 0.0 <= float(r["saturated_fraction_after_settle"]) <= 1.0
+            assert float(r["sim_time_s"]) == pytest.approx(12.0, abs=0.01)
+            assert r["est_rms_horiz_error_m"] == ""  # no observer in this scenario
+        assert float(r["wall_time_s"]) > 0 and r["worker"]
+    # the two current strengths are different runs: the 1.5x current gives other errors
+    ok = {float(r["current_scale"]): float(r["rms_pos_error_m"]) for r in rows
+          if r["group"] == "pch" and not r["failure"]}
+    assert set(ok) == {0.5, 1.5} and ok[0.5] != ok[1.5]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_done"] == 8
+    assert s["groups"]["pch"]["all"]["n_failed"] == 2
+    assert s["groups"]["pch_unstable"]["all"]["failure_rate"] == 1.0
+    assert s["groups"]["pch"]["by_axis"]["added_mass_scale"]["1.0"]["failure_rate"] == 0.0
+    assert s["groups"]["pch_unstable"]["all"]["failures"] == {"config error": 2, "diverged": 2}
+    assert "| pch |" in (out / "summary.md").read_text()
+
+    # resume: the second invocation runs nothing (no cluster needed) and leaves the table as it was
+    before = (out / "runs.csv").read_bytes()
+    with time_limit(60):
+        assert main([str(camp), "--out", str(out), "--workers", "2"]) == 0
+    second = capsys.readouterr().out
+    assert "8 already in" in second and "0 to run" in second and "LocalCluster" not in second
+    assert (out / "runs.csv").read_bytes() == before
+    assert (out / "envelope.png").stat().st_size > 0 and (out / "failure_map.png").stat().st_size > 0
+
+
+def test_local_cluster_is_loopback_and_warms_each_worker_once(tmp_path):
+    """The LocalCluster's scheduler, workers and dashboard listen on 127.0.0.1; each worker ran
+    the numba warm-up plugin; runs submitted through ``run_dask`` come back as rows; an
+    interrupted table keeps its rows and the rest runs on the next call."""
+    camp = write(tmp_path, TINY)
+    c = load_campaign(camp)
+    specs = [s for s in expand(c) if s.group == "pch" and s.params["added_mass_scale"] == 1.0]
+    table = RunTable(tmp_path / "runs.csv", c.columns())
+    with time_limit(180), dask_client(workers=2) as client:
+        info = client.scheduler_info()
+        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+        assert len(info["workers"]) == 2
+        assert all(w.startswith("tcp://127.0.0.1:") for w in info["workers"])
+        assert client.dashboard_link.startswith("http://127.0.0.1:")
+        warm = client.run(lambda dask_worker: getattr(dask_worker, "auv_warm_s", None))
+        assert len(warm) == 2 and all(v is not None and v > 0 for v in warm.values())
+        run_dask(client, specs[:1], table.append)           # "interrupted" after one run
+        assert len(RunTable(tmp_path / "runs.csv", c.columns()).rows) == 1
+        todo = [s for s in specs if s.run_id not in table.rows]
+        assert len(todo) == 1
+        run_dask(client, todo, table.append)
+    back = RunTable(tmp_path / "runs.csv", c.columns()).rows
+    assert set(back) == {s.run_id for s in specs}
+    assert all(r["failure"] is None and r["rms_pos_error_m"] > 0 for r in back.values())
+
+
+# ------------------------------------------------------------------------ file validation
+def test_campaign_file_errors_are_one_line_with_hints(tmp_path):
+    base = yaml.safe_load(TINY)
+
+    def bad(mut, *expect):
+        d = json.loads(json.dumps(base))
+        mut(d)
+        p = tmp_path / "bad.yaml"
+        p.write_text(yaml.safe_dump(d))
+        with pytest.raises(ConfigError) as ei:
+            load_campaign(p)
+        msg = str(ei.value)
+        assert "\n" not in msg and msg.startswith("bad.yaml: ")
+        for e in expect:
+            assert e in msg, msg
+
+    bad(lambda d: d.update(grups=d.pop("groups")), "grups", "did you mean 'groups'")
+    bad(lambda d: d["axes"][0].update(value=d["axes"][0].pop("values")), "axes[0].value",
+        "did you mean 'values'")
+    bad(lambda d: d["axes"][1].update(set="true_vehicel.added_mass_scale"), "true_vehicel",
+        "did you mean 'true_vehicle'")
+    bad(lambda d: d["axes"][1].update(scale="true_vehicle.added_mass_scale"),      # both set and scale
+        "exactly one of 'set'")
+    bad(lambda d: d["axes"][0].update(scale=["current.gauss_markov.C"]),            # not in the base file
+        "current.gauss_markov.C", "not in ch5_spiral.yaml")
+    bad(lambda d: d["axes"][0].update(scale=["reference.type"]),                    # not a number
+        "reference.type", "not a number")
+    bad(lambda d: d["axes"][0].update(values=[1.0, "strong"]), "values[1]", "finite numbers")
+    bad(lambda d: d["axes"][0].update(values=[]), "values", "non-empty list")
+    bad(lambda d: d["axes"][1].update(name="current_scale"), "repeated axis name")
+    bad(lambda d: d["axes"][1].update(name="failure"), "column of the run table")
+    bad(lambda d: d["groups"][0].update(scenario="nope.yaml"), "file not found")
+    bad(lambda d: d["groups"][1].update(name="pch"), "repeated group name")
+    bad(lambda d: d["groups"][0].update(overrides={"controler": {}}), "did you mean 'controller'")
+    bad(lambda d: d.update(seeds=[1, 1]), "repeated seed")
+    bad(lambda d: d.update(plots={"envelope": "current"}), "no axis named 'current'",
+        "did you mean 'current_scale'")
+
+
+def test_scale_axis_multiplies_the_base_file_values_and_ids_are_stable(tmp_path):
+    camp = write(tmp_path, TINY)
+    specs = expand(load_campaign(camp))
+    gm = yaml.safe_load((SCEN / "ch5_spiral.yaml").read_text())["current"]["gauss_markov"]
+    for s in specs:
+        k = s.params["current_scale"]
+        got = s.overrides["current"]["gauss_markov"]
+        assert got["B"] == pytest.approx([k * x for x in gm["B"]])
+        assert got["b_max"] == pytest.approx([k * x for x in gm["b_max"]])
+        assert set(got) == {"B", "b_max"}                 # only the swept paths are overridden
+        assert s.overrides["true_vehicle"]["added_mass_scale"] == s.params["added_mass_scale"]
+        assert s.overrides["seed"] == 1
+    again = expand(load_campaign(camp))
+    assert [s.run_id for s in again] == [s.run_id for s in specs]
+    assert len({s.run_id for s in specs}) == len(specs)
+    # the first runs cover every group (what --limit runs)
+    assert {s.group for s in specs[:2]} == {"pch", "pch_unstable"}
+
+
+@pytest.mark.parametrize("path", CAMPAIGNS, ids=[p.stem for p in CAMPAIGNS])
+def test_shipped_campaigns_load_and_expand_to_at_least_100_valid_runs(path):
+    from batch.scenario import load_scenario
+    c = load_campaign(path)
+    specs = expand(c)
+    assert len(specs) == c.n_runs >= 100
+    assert len({s.run_id for s in specs}) == len(specs)
+    for s in specs:                                 # every run's scenario is valid as expanded
+        sc = load_scenario(s.scenario, s.overrides)
+        assert sc.seed == s.seed
+    assert len(CAMPAIGNS) >= 2
