@@ -228,3 +228,61 @@ def test_shipped_campaigns_load_and_expand_to_at_least_100_valid_runs(path):
         sc = load_scenario(s.scenario, s.overrides)
         assert sc.seed == s.seed
     assert len(CAMPAIGNS) >= 2
+
+
+# ------------------------------------------------------------- existing cluster, dead worker
+def test_scheduler_option_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path, capsys):
+    from distributed import Client, LocalCluster
+
+    from batch.campaign.cli import main
+    camp = write(tmp_path, TINY)
+    with time_limit(180), LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
+        assert main([str(camp), "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "o"),
+                     "--limit", "2", "--no-plots"]) == 0
+        assert f"scheduler {cluster.scheduler_address}: 1 workers" in capsys.readouterr().out
+        with Client(cluster) as c2:                   # still up, same worker, nothing left on it
+            pid = c2.run(lambda: __import__("os").getpid())
+            assert len(pid) == 1
+            assert c2.processing() == {w: [] for w in pid} or not any(c2.processing().values())
+    _, rows = read_rows(tmp_path / "o" / "runs.csv")
+    assert len(rows) == 2 and {r["group"] for r in rows} == {"pch", "pch_unstable"}
+    assert all(r["worker"].endswith(f":{next(iter(pid.values()))}") for r in rows)
+
+
+def test_a_worker_that_dies_mid_run_gives_a_failure_row_and_the_rest_completes(tmp_path):
+    """A worker process killed under a run (allowed-failures 0: the scheduler gives up on the
+    task at once) -> that run's row says KilledWorker; the other runs still come back (a short
+    run the scheduler had already queued on the same worker dies with it: KilledWorker too)."""
+    import os
+    import threading
+
+    import dask
+    camp = write(tmp_path, TINY)
+    c = load_campaign(camp)
+    ok = [s for s in expand(c) if s.group == "pch" and s.params["added_mass_scale"] == 1.0]
+    long_run = type(ok[0])(**{**ok[0].__dict__, "run_id": "long00000000",
+                              "overrides": {**ok[0].overrides, "duration": 400.0,
+                                            "t_metrics_end": 340.0, "reference": {"t_ramp": 60.0}}})
+    rows: list[dict] = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), time_limit(180), \
+            dask_client(workers=2) as client:
+        pids = client.run(os.getpid)                 # worker address -> its process id
+
+        def kill_when_running() -> None:
+            for _ in range(600):
+                for w, keys in client.processing().items():
+                    if any("long00000000" in str(k) for k in keys):
+                        os.kill(pids[w], signal.SIGKILL)
+                        return
+                threading.Event().wait(0.05)
+        killer = threading.Thread(target=kill_when_running, daemon=True)
+        killer.start()
+        run_dask(client, [long_run, *ok], rows.append)
+        killer.join(5)
+    by_id = {r["run_id"]: r for r in rows}
+    assert set(by_id) == {"long00000000", *(s.run_id for s in ok)}
+    assert by_id["long00000000"]["failure"].startswith("worker failed: KilledWorker"), by_id["long00000000"]
+    short = [by_id[s.run_id] for s in ok]
+    assert all(r["failure"].startswith("worker failed: KilledWorker") for r in short if r["failure"])
+    assert any(not r["failure"] and r["rms_pos_error_m"] > 0 for r in short), [r["failure"] for r in rows]
