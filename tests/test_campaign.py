@@ -147,6 +147,14 @@ def test_local_cluster_is_loopback_and_warms_each_worker_once(tmp_path):
         assert len(info["workers"]) == 2
         assert all(w.startswith("tcp://127.0.0.1:") for w in info["workers"])
         assert client.dashboard_link.startswith("http://127.0.0.1:")
+        assert all(v["nanny"].startswith("tcp://127.0.0.1:") for v in info["workers"].values())
+        import os
+
+        import psutil
+        pids = [os.getpid(), *client.run(os.getpid).values()]      # scheduler + nannies here
+        listening = [c.laddr for p in pids for c in psutil.Process(p).net_connections("tcp")
+                     if c.status == psutil.CONN_LISTEN]
+        assert len(listening) >= 5 and all(a.ip == "127.0.0.1" for a in listening), listening
         warm = client.run(lambda dask_worker: getattr(dask_worker, "auv_warm_s", None))
         assert len(warm) == 2 and all(v is not None and v > 0 for v in warm.values())
         run_dask(client, specs[:1], table.append)           # "interrupted" after one run
@@ -156,7 +164,27 @@ def test_local_cluster_is_loopback_and_warms_each_worker_once(tmp_path):
         run_dask(client, todo, table.append)
     back = RunTable(tmp_path / "runs.csv", c.columns()).rows
     assert set(back) == {s.run_id for s in specs}
-    assert all(r["failure"] is None and r["rms_pos_error_m"] > 0 for r in back.values())
+    assert all(not r["failure"] and r["rms_pos_error_m"] > 0 for r in back.values())
+
+
+def test_run_table_reads_back_what_it_wrote_and_survives_a_layout_change(tmp_path):
+    cols = ["run_id", "group", "k", "seed", "failure", "rms_pos_error_m", "worker"]
+    t = RunTable(tmp_path / "runs.csv", cols)
+    rows = [{"run_id": "0123e4567890", "group": "007", "k": 1.5, "seed": 3, "failure": "",
+             "rms_pos_error_m": 0.1 + 0.2, "worker": "h:1"},
+            {"run_id": "000000000001", "group": "a,b", "k": "strong", "seed": None,
+             "failure": 'config error: x.yaml: a: "bad", really', "rms_pos_error_m": None, "worker": "h:2"}]
+    for r in rows:
+        t.append(r)
+    back = RunTable(tmp_path / "runs.csv", cols).rows
+    assert list(back) == ["0123e4567890", "000000000001"]
+    assert back["0123e4567890"] == rows[0]              # exact float round trip, ids stay text
+    assert back["000000000001"]["failure"] == rows[1]["failure"]
+    assert back["000000000001"]["group"] == "a,b" and back["000000000001"]["rms_pos_error_m"] is None
+    wider = cols[:3] + ["j"] + cols[3:]                  # an axis added: rewritten, rows kept
+    t2 = RunTable(tmp_path / "runs.csv", wider)
+    assert set(t2.rows) == set(back)
+    assert read_rows(tmp_path / "runs.csv")[0] == wider
 
 
 # ------------------------------------------------------------------------ file validation

@@ -15,6 +15,7 @@ from .runner import WarmNumba, failure_row, run_one, warm_numba
 from .spec import Campaign, RunSpec
 
 OnRow = Callable[[dict], None]
+TEXT = ("run_id", "group", "failure", "worker")      # never read back as numbers ("0123e4" ids)
 
 
 # ------------------------------------------------------------------------------- run table
@@ -52,7 +53,8 @@ class RunTable:
                 header = reader.fieldnames or []
                 for r in reader:
                     if r.get("run_id"):
-                        self.rows[r["run_id"]] = {k: _parse(r.get(k) or "") for k in columns}
+                        self.rows[r["run_id"]] = {
+                            k: (r.get(k) or "") if k in TEXT else _parse(r.get(k) or "") for k in columns}
             if header != columns and write:   # the campaign's axes changed: rewrite in the new layout
                 self._rewrite()
         elif write:

@@ -175,6 +175,8 @@ def plot_envelope(c: Campaign, rows: list[dict], path: Path) -> Path | None:
                 ax.plot(xok, med, "o-", color=col)
                 ax.fill_between(xok, lo, hi, color=col, alpha=0.2, lw=0)
         ax.set_xticks(xs, labels)
+        pad = 0.06 * (xs.max() - xs.min()) if len(xs) > 1 else 0.5
+        ax.set_xlim(xs.min() - pad, xs.max() + pad)
         ax.set_xlabel(ax_x.name + (" (x base)" if ax_x.mode == "scale" else ""))
         ax.set_title(f"{panel_axis.name} = {pv}" if panel_axis else c.name, fontsize=10)
         ax.grid(alpha=0.3)
