@@ -314,3 +314,15 @@ def test_a_worker_that_dies_mid_run_gives_a_failure_row_and_the_rest_completes(t
     short = [by_id[s.run_id] for s in ok]
     assert all(r["failure"].startswith("worker failed: KilledWorker") for r in short if r["failure"])
     assert any(not r["failure"] and r["rms_pos_error_m"] > 0 for r in short), [r["failure"] for r in rows]
+
+
+def test_auv_campaign_subcommand_config_error_exit_2_and_dry_run_writes_nothing(tmp_path, capsys):
+    from cli.main import main as auv
+    bad = write(tmp_path, TINY.replace("seeds: [1]", "seed: [1]"), "bad.yaml")
+    assert auv(["campaign", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().out
+    assert "config error: bad.yaml: seed: unknown key (did you mean 'seeds'?)" in " ".join(err.split())
+    good = write(tmp_path, TINY)
+    assert auv(["campaign", str(good), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    assert "= 8 runs; 0 already in" in " ".join(capsys.readouterr().out.split())
+    assert not (tmp_path / "o").exists()

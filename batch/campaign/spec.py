@@ -35,7 +35,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -110,7 +110,6 @@ class RunSpec:
     params: dict                   # axis name -> axis value
     seed: int | None
     capsize_roll_rad: float = math.pi / 2
-    meta: dict = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------------- loading

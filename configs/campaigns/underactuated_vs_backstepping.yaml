@@ -24,6 +24,8 @@ groups:
   - name: pch_thesis_4dof          # surge, heave, pitch, yaw (ch5_spiral, figs 5.9-5.12)
     scenario: ../scenarios/ch5_spiral.yaml
   - name: backstepping             # section 3.4, same 3-DOF actuation as pch_thesis_3dof
+    # With saturating thrusters it flips in its base scenario too (README: max roll 3.14); in
+    # trial runs of this campaign it capsized within 10 s at every setting tried (0.5 x current).
     scenario: ../scenarios/ch5_compare_backstepping.yaml
   # The saturation-aware form of the underactuated controller (issue 9 part 1) is not on this
   # branch yet; enable this group when `controller: {form: bounded}` exists (36 more runs):
