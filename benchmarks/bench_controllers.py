@@ -20,6 +20,7 @@ from autopilot.control.backstepping import Backstepping, BacksteppingGains  # no
 from autopilot.control.base import SafeController  # noqa: E402
 from autopilot.control.pch import PCHController, PCHGains  # noqa: E402
 from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH  # noqa: E402
+from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH  # noqa: E402
 from autopilot.guidance import Helix, SpeedProfile  # noqa: E402
 from batch.closed_loop import run_closed_loop  # noqa: E402
 from batch.scenario import load_scenario  # noqa: E402
@@ -51,6 +52,8 @@ def main() -> None:
         "PCH + adaptive L2 (stage 3)": PCHController(m, PCHGains(Q6, DA, form="tracking", gamma=0.2,
                                                                adaptive_Q=np.ones(6))),
         "underactuated PCH + LOS": UnderactuatedPCH(m, UnderactuatedGains(5.0, 50.0, np.array([5.0, 0, 40, 0, 30, 30]))),
+        "underactuated PCH, bounded form": BoundedUnderactuatedPCH(
+            m, UnderactuatedGains(5.0, 50.0, np.array([5.0, 0, 40, 0, 30, 30]))),
         "backstepping (3 alpha evals)": Backstepping(m, BacksteppingGains(5.0, np.array([500.0, 1000, 1000]),
                                                                        np.array([10.0, 10]), np.array([-0.2, 0, 0]))),
     }

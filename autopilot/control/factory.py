@@ -27,7 +27,8 @@ KEYS: dict[str, tuple[str, ...]] = {
     "backstepping": COMMON_KEYS + ("k_e", "K_phi", "K_z2", "delta", "fd_eps"),
 }
 ADAPTIVE_KEYS = ("Q", "phi_form", "theta0")      # controller.adaptive (pch only)
-BOUNDED_KEYS = ("alpha", "beta", "heave_share", "surge_share", "d_speed", "u_min", "u_max")
+BOUNDED_KEYS = ("alpha", "beta", "heave_share", "surge_share", "d_speed", "d_rate",
+                "u_min", "u_max", "r_min", "r_max")
 
 
 def build_controller(sec: Section, model: VehicleModel) -> SafeController:
@@ -62,6 +63,9 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
                     heave_share=b.number("heave_share", default=d.heave_share, positive=True, hi=1.0),
                     surge_share=b.number("surge_share", default=d.surge_share, positive=True, hi=1.0),
                     d_speed=b.number("d_speed", "N s/m", default=d.d_speed, nonneg=True),
+                    d_rate=b.number("d_rate", "N m s", default=d.d_rate, nonneg=True),
+                    r_min=b.number("r_min", "rad/s", default=d.r_min, positive=True),
+                    r_max=b.number("r_max", "rad/s", default=d.r_max, positive=True),
                     u_min=b.number("u_min", "m/s", default=d.u_min, positive=True),
                     u_max=b.number("u_max", "m/s", default=d.u_max, positive=True))
                 inner = BoundedUnderactuatedPCH(model, gains, shaping)

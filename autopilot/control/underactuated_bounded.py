@@ -30,7 +30,13 @@ thesis law near the reference):
 - a speed governor, extra surge damping d_speed (|u| - u_ok) above the speed at which the
   Munk moment of the current sway still fits in the yaw authority,
   u_ok = beta N_max / ((m_v - m_u) |v|): the vehicle slows down where it could not hold its
-  heading, instead of losing it. (Damping is passive: it only removes energy.)
+  heading, instead of losing it;
+- a turn-rate governor, extra yaw damping d_rate (|r| - r_ok) above the turn rate whose
+  steady sideslip (m_u u r = Y_vv v^2) would bring the Munk moment past beta N_max: at
+  1 m/s MARES may turn at 0.13 rad/s, at 0.6 m/s at 0.5. A sharper turn at speed is
+  self-reinforcing (sideslip -> Munk moment -> more turn) and ends in a spin: observed on the
+  ch6 circle's approach before this governor. (Both governors are damping, which is passive:
+  they only remove energy.)
 Within the bounds it is the thesis law. It is not a proof of stability: the criteria are
 tested (tests/test_robustness.py) on the chapter 5/6 scenarios and the two runs above.
 """
@@ -56,12 +62,17 @@ class BoundedShaping:
     heave_share: float = 0.6    # share of the heave authority for the depth potential
     surge_share: float = 0.5    # share of the surge authority for the horizontal potential
     d_speed: float = 60.0       # N s/m, speed-governor damping above the speed cap
+    d_rate: float = 60.0        # N m s, turn-rate governor damping above the turn-rate cap
+    r_min: float = 0.05         # rad/s, the turn-rate cap never goes below this
+    r_max: float = 0.5          # rad/s, nor above this
     u_min: float = 0.3          # m/s, the speed cap never goes below this
     u_max: float = 2.0          # m/s, nor above this
 
     def __post_init__(self) -> None:
-        if self.d_speed < 0:
-            raise ValueError("d_speed must be >= 0")
+        if self.d_speed < 0 or self.d_rate < 0:
+            raise ValueError("d_speed and d_rate must be >= 0")
+        if not 0.0 < self.r_min < self.r_max:
+            raise ValueError("need 0 < r_min < r_max")
         for name in ("alpha", "beta", "heave_share", "surge_share"):
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
@@ -93,6 +104,9 @@ class BoundedUnderactuatedPCH:
         self.authority = axis_authority(thr.B_T, thr.f_min, thr.f_max)
         M = model.M
         self.munk = abs(M[1, 1] - M[0, 0])                  # kg, yaw row of C(nu) nu per u v
+        self.m_u = float(M[0, 0])                            # kg, surge mass (turn sideslip)
+        self.Y_vv = abs(float(model.params.D_derivs[1, 1]))  # kg/m, sway drag
+        self.r_ok = shaping.r_max
         self.X_uu = abs(float(model.params.D_derivs[0, 0]))     # kg/m, surge drag
         q_p, q_a = gains.q_pos, gains.q_ang
         self.k_ang = np.array([np.inf, shaping.alpha * self.authority[4] / q_a,
@@ -107,6 +121,16 @@ class BoundedUnderactuatedPCH:
         if abs(v) < 1e-6:
             return s.u_max
         return float(np.clip(s.beta * self.authority[5] / (self.munk * abs(v)), s.u_min, s.u_max))
+
+    def _rate_cap(self, u: float) -> float:
+        """Turn rate whose steady sideslip keeps the Munk moment within beta N_max: in a turn
+        m_u u r = Y_vv v^2 (sway balance), so v = sqrt(m_u u r / Y_vv) and
+        r_ok = (beta N_max / ((m_v - m_u) u))^2 Y_vv / (m_u u), clipped to [r_min, r_max]."""
+        s, u = self.s, abs(u)
+        if u < 1e-3:
+            return s.r_max
+        v_ok = s.beta * self.authority[5] / (self.munk * u)
+        return float(np.clip(v_ok ** 2 * self.Y_vv / (self.m_u * u), s.r_min, s.r_max))
 
     def grad_V(self, eta_t: np.ndarray) -> np.ndarray:
         """Bounded potential gradient (NED position part, then the three angles)."""
@@ -135,17 +159,21 @@ class BoundedUnderactuatedPCH:
              dt: float) -> ControlOutput:
         m = self.model
         eta_t = angle_error(eta, ref.eta)
+        self.u_ok = self._speed_cap(float(nu[1]))
+        self.r_ok = self._rate_cap(float(nu[0]))
         gV = self.grad_V(eta_t)
         level = eta.copy()
         level[3] = 0.0                   # roll-decoupled: errors map through J at phi = 0
         tau = m.g(eta) - self.D_a @ nu - J(level).T @ gV
-        self.u_ok = self._speed_cap(float(nu[1]))
         over = abs(float(nu[0])) - self.u_ok
         if over > 0:                     # speed governor: extra surge damping above the cap
             tau[0] -= self.s.d_speed * over * np.sign(nu[0])
+        over_r = abs(float(nu[5])) - self.r_ok
+        if over_r > 0:                   # turn-rate governor: extra yaw damping above the cap
+            tau[5] -= self.s.d_rate * over_r * np.sign(nu[5])
         tau *= self._mask
         H_s = 0.5 * float(nu @ m.M @ nu) + self.V(eta_t)
-        return ControlOutput(tau=tau, H_s=H_s, eta_d=ref.eta, extra={"u_ok": self.u_ok})
+        return ControlOutput(tau=tau, H_s=H_s, eta_d=ref.eta, extra={"u_ok": self.u_ok, "r_ok": self.r_ok})
 
     def applied(self, tau: np.ndarray) -> None:
         """The law keeps no memory of the applied force."""

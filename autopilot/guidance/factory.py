@@ -52,7 +52,7 @@ def build_reference(sec: Section, duration: float):
                  z_max=z_max)
 
 
-PACING_KEYS = ("d0", "d1", "rho_min")   # controller.pacing, the bounded law's path clock
+PACING_KEYS = ("d0", "d1", "rho_min", "rho_max")   # controller.pacing, the bounded law's path clock
 
 
 def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
@@ -67,5 +67,6 @@ def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
         pc = controller.section("pacing", default={}).check_keys(PACING_KEYS)
         pacing = Pacing(pc.number("d0", "m", default=3.0, nonneg=True),
                         pc.number("d1", "m", default=4.0, positive=True),
-                        pc.number("rho_min", default=0.1, positive=True, hi=1.0))
+                        pc.number("rho_min", default=0.1, positive=True, hi=1.0),
+                        pc.number("rho_max", default=1.5, lo=1.0))
     return LOSGuidance(trajectory, los, pacing)

@@ -37,17 +37,22 @@ class TrajectoryGuidance:
 class Pacing:
     """Path clock for a vehicle that cannot keep up (used with the bounded law): the
     reference is evaluated at a path time tau that advances at a rate
-        rho = clip(1 - (lag - d0) / d1, rho_min, 1),
+        rho = clip(1 - (lag - d0) / d1, rho_min, rho_max)   (rho <= 1 while tau = t),
     where lag is how far (m) the vehicle is behind the reference along the path's direction
-    of travel. Within d0 it is the time-parametrised reference (rho = 1); a vehicle slowed by
+    of travel. On schedule it is the time-parametrised reference; once slipped, the clock
+    runs faster (up to rho_max) while the vehicle is within d0 of the reference, so the slip
+    is made up when the vehicle can, and the target never falls behind the vehicle (which
+    would turn it round). A vehicle slowed by
     the current (or by the bounded law's speed governor) follows the same path later instead
     of cutting across it to catch up at a speed it cannot hold. ``slip`` = t - tau is the
     schedule slip, reported with the tracking error."""
 
-    def __init__(self, d0: float = 3.0, d1: float = 4.0, rho_min: float = 0.1) -> None:
-        if not (d0 >= 0 and d1 > 0 and 0 < rho_min <= 1):
-            raise ValueError("pacing needs d0 >= 0 m, d1 > 0 m and 0 < rho_min <= 1")
-        self.d0, self.d1, self.rho_min = float(d0), float(d1), float(rho_min)
+    def __init__(self, d0: float = 3.0, d1: float = 4.0, rho_min: float = 0.1,
+                 rho_max: float = 1.5) -> None:
+        if not (d0 >= 0 and d1 > 0 and 0 < rho_min <= 1 <= rho_max):
+            raise ValueError("pacing needs d0 >= 0 m, d1 > 0 m and 0 < rho_min <= 1 <= rho_max")
+        self.d0, self.d1 = float(d0), float(d1)
+        self.rho_min, self.rho_max = float(rho_min), float(rho_max)
         self.tau: float | None = None
         self._t: float | None = None
         self.rho = 1.0
@@ -57,13 +62,13 @@ class Pacing:
             self.tau, self._t = float(t), float(t)
         dt = float(t) - self._t
         if dt > 0:
-            self.tau += self.rho * dt
+            self.tau = min(float(t), self.tau + self.rho * dt)     # never ahead of real time
         self._t = float(t)
         ref = trajectory(self.tau)
         v = ref.eta_dot[:3]
         sp = float(np.linalg.norm(v))
         lag = float((ref.eta[:3] - p[:3]) @ v) / sp if sp > 1e-6 else 0.0
-        self.rho = min(1.0, max(self.rho_min, 1.0 - (lag - self.d0) / self.d1))
+        self.rho = min(self.rho_max, max(self.rho_min, 1.0 - (lag - self.d0) / self.d1))
         return ref
 
     @property

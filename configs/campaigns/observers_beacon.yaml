@@ -12,7 +12,9 @@
 # along both axes by construction. The Lyapunov observer's gains stay at their 1 Hz design
 # (observer.gains.fix_rate_hz default), so its rows at 0.2 / 0.5 Hz measure robustness to a
 # slower beacon than designed for. All four use the same sensor suite (slow_beacon.yaml:
-# 0.5 s processing delay, range-dependent noise, 2 % outliers).
+# 0.5 s processing delay, range-dependent noise, 2 % outliers). The controller is the bounded
+# form of the underactuated PCH law, so that the comparison is not blurred by the thesis
+# law's saturation failures (a 0.2 Hz / 0.3 dropout Lyapunov run rolled to 0.58 rad with it).
 name: observers_beacon
 description: >-
   Four observers (pch, fused, lyapunov, ekf) in output feedback on the ch6 circle, beacon
@@ -22,6 +24,8 @@ overrides:
   t_settle: 100.0
   t_metrics_end: 340.0
   observer: {feedback: estimate}
+  controller: {form: bounded}      # the saturation-aware law (issue 9 part 1): a run that fails
+                                   # here is the observer's failure, not the thesis law's capsize
 seeds: [1, 2, 3]
 groups:
   - name: pch
@@ -46,4 +50,4 @@ axes:
 plots:
   envelope: beacon_rate_hz
   failure_map: [beacon_rate_hz, beacon_dropout]
-  metric: rms_pos_error_m
+  metric: est_rms_horiz_error_m    # the observers' horizontal estimation error

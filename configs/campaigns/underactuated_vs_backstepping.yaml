@@ -1,6 +1,6 @@
 # Issue 9, campaign (a): the underactuated PCH controller (thesis form) against backstepping on
 # the chapter-5 spiral, over the current-bias strength x the true vehicle's added-mass scale,
-# 3 seeds each (the seed drives the Gauss-Markov current). 3 groups x 4 x 3 x 3 seeds = 108 runs.
+# 3 seeds each (the seed drives the Gauss-Markov current). 4 groups x 5 x 3 x 3 seeds = 180 runs.
 #
 # Duration 400 s instead of the scenarios' 800 s, so that the whole campaign takes ~10 min on
 # 2 cores (~4-8 s per run on one worker): the reference ramps up over 0-60 s and down over
@@ -11,7 +11,7 @@
 # anywhere in the run (|roll| > pi/2 at any time) is a failure, not only in the window.
 name: underactuated_vs_backstepping
 description: >-
-  Underactuated PCH (thesis form; 3-DOF and 4-DOF actuation) vs backstepping on the chapter-5
+  Underactuated PCH (thesis form, 3-DOF and 4-DOF; bounded form, 4-DOF) vs backstepping on the chapter-5
   spiral, current-bias strength x added-mass scale of the true vehicle, 3 seeds, 400 s runs.
 overrides:
   duration: 400.0
@@ -27,15 +27,13 @@ groups:
     # With saturating thrusters it flips in its base scenario too (README: max roll 3.14); in
     # trial runs of this campaign it capsized within 10 s at every setting tried (0.5 x current).
     scenario: ../scenarios/ch5_compare_backstepping.yaml
-  # The saturation-aware form of the underactuated controller (issue 9 part 1) is not on this
-  # branch yet; enable this group when `controller: {form: bounded}` exists (36 more runs):
-  # - name: pch_bounded_4dof
-  #   scenario: ../scenarios/ch5_spiral.yaml
-  #   overrides: {controller: {form: bounded}}
+  - name: pch_bounded_4dof         # the saturation-aware form (autopilot/control/underactuated_bounded.py)
+    scenario: ../scenarios/ch5_spiral.yaml
+    overrides: {controller: {form: bounded}}
 axes:
   - name: current_scale            # x the base file's B (bias noise) and b_max (bias bound)
     scale: [current.gauss_markov.B, current.gauss_markov.b_max]
-    values: [0.5, 1.0, 1.5, 2.0]
+    values: [0.5, 1.0, 1.5, 2.0, 2.5]
   - name: added_mass_scale         # the true vehicle's added mass vs the autopilot's model
     set: true_vehicle.added_mass_scale
     values: [0.8, 1.0, 1.25]
