@@ -10,8 +10,10 @@ Contract:
 - it never sees the truth: the observer starts from a configured launch pose, and the plant
   state reaches it only as sensor samples. ``step(t, feedback=(eta, nu))`` exists for the
   batch state-feedback studies ("case 1" of chapter 6); the processes never pass it.
-The applied generalised force the observers and the laws are told is the command through
-the thruster saturation (the thrusters' lag is not modelled here).
+The generalised force the observers are told is the command through the thruster saturation
+and the thrusters' first-order lag (``ThrusterLag``: the nominal vehicle's time constant,
+discretised exactly over the control period), i.e. what the plant applies; the laws are told
+the saturated command (``SafeController.applied``, no lag: it bounds their integrators).
 """
 from __future__ import annotations
 
@@ -41,6 +43,32 @@ class LogSink(Protocol):
 
 
 
+class ThrusterLag:
+    """The thrusters' first-order lag f' = (sat(u) - f) / T_f (``vehicle.thrusters``, as in the
+    plant) under a command held over one control period Ts (zero-order hold), discretised
+    exactly: with a = exp(-Ts / T_f),
+        f(t_k + Ts) = a f_k + (1 - a) s,               s = sat(u_k)
+        mean of f over the period = s + (f_k - s) (T_f / Ts) (1 - a).
+    ``step(u)`` returns that mean (the force to hold over the period: its integral is exact)
+    and moves the lag state on; T_f = 0 is no lag (the mean is s)."""
+
+    def __init__(self, thrusters: ThrusterGeometry, period: float) -> None:
+        if not period > 0:
+            raise ValueError(f"control period must be > 0 s, got {period}")
+        self.thrusters = thrusters
+        T = float(thrusters.time_constant)
+        self.a = math.exp(-period / T) if T > 0 else 0.0
+        self.w = T / period * (1.0 - self.a) if T > 0 else 0.0
+        self.f = np.zeros(thrusters.n)
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Thruster forces (mean over the coming period) for the command u held over it."""
+        s = self.thrusters.saturate(u)
+        mean = s + (self.f - s) * self.w
+        self.f = s + (self.f - s) * self.a
+        return mean
+
+
 @dataclass(frozen=True)
 class Actuation:
     """How a law's generalised force reaches the actuator."""
@@ -62,9 +90,13 @@ class Actuation:
             return thr.B_T @ f, thr.B_T @ thr.saturate(f)
         return f, thr.B_T @ thr.saturate(f)
 
-    def applied(self, u: np.ndarray) -> np.ndarray:
-        """The generalised force the actuator applies for command u (saturation, no lag)."""
-        return u if self.ideal else self.thrusters.B_T @ self.thrusters.saturate(u)
+    def applied(self, u: np.ndarray, lag: ThrusterLag | None = None) -> np.ndarray:
+        """The generalised force the actuator applies for command u: saturation, and the
+        thrusters' lag when ``lag`` is given (advanced one period); the ideal actuator: u."""
+        if self.ideal:
+            return u
+        f = self.thrusters.saturate(u) if lag is None else lag.step(u)
+        return self.thrusters.B_T @ f
 
     def zero(self) -> np.ndarray:
         return np.zeros(6 if self.ideal else self.thrusters.n)
@@ -81,6 +113,7 @@ class Autopilot:
         self.log = log
         self._pending: list[SensorSample] = []
         self._tau_applied = np.zeros(6)
+        self._lag = None if actuation.ideal else ThrusterLag(actuation.thrusters, self.period)
         self.estimate: Estimate | None = None
         self.n_ticks = 0
         self.reference: tuple = (None, None)      # (trajectory, desired) of the last tick
@@ -118,10 +151,10 @@ class Autopilot:
             u = self.actuation.zero()
             applied_model = np.zeros(6)
         self.ctrl.applied(applied_model)
-        self._tau_applied = self.actuation.applied(u)
+        self._tau_applied = self.actuation.applied(u, self._lag)
         self.n_ticks += 1
         rec.update(t=t, eta_d=out.eta_d if out.eta_d is not None else ref.eta, ref_eta=ref.eta,
-                   tau_cmd=out.tau, u_cmd=u, H_s=out.H_s)
+                   tau_cmd=out.tau, u_cmd=u, tau_obs=self._tau_applied, H_s=out.H_s)
         th = out.extra.get("theta_hat")
         if th is not None or self._theta_shape is not None:    # same columns on every row
             if th is not None:
@@ -131,9 +164,10 @@ class Autopilot:
         return u
 
     def safe_command(self) -> np.ndarray:
-        """Zero thrust (safe state)."""
-        self._tau_applied = np.zeros(6)
-        return self.actuation.zero()
+        """Zero thrust (safe state); the observers are told the thrust decaying through the lag."""
+        u = self.actuation.zero()
+        self._tau_applied = self.actuation.applied(u, self._lag) if self._lag is not None else np.zeros(6)
+        return u
 
     def idle(self, t: float) -> np.ndarray:
         """A tick with the thrusters idle (disarmed): the observer still takes the samples."""

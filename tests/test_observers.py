@@ -182,3 +182,33 @@ def test_fused_compensates_latency(mares):
     assert abs(f.x[0, 0]) < 0.02                                     # no spurious correction
     # a naive filter comparing with the current estimate would have pulled back by ~0.5 m
     assert np.linalg.norm(hist[100] - hist[75]) > 0.4
+
+
+def _told_vs_applied(res) -> tuple[np.ndarray, np.ndarray]:
+    """Per control period: the force the observer is told (log ``tau_obs``, held over the period
+    that starts at the tick) and the plant's applied tau averaged over the same period."""
+    L, sim = res.log, res.sim
+    k = np.searchsorted(sim.t, L["t"] - 1e-9)           # plant row of each tick
+    csum = np.vstack([np.zeros(6), np.cumsum(sim.tau[1:], axis=0)])   # tau[i] acts on (t[i-1], t[i]]
+    a, b = k[:-1], k[1:]
+    mean_plant = (csum[b] - csum[a]) / (b - a)[:, None]
+    return L["tau_obs"][:-1], mean_plant
+
+
+def test_observer_is_told_the_lagged_thruster_force():
+    """The plant applies the thrust through a 0.1 s first-order lag; the autopilot passes its
+    command through the same lag (``ThrusterLag``) before the observers see it. Over a
+    ch6_fused_1hz run the told force matches the plant's applied tau to a fraction of a percent
+    of the RMS force in X / Z / M / N; the saturated command without the lag is off by 5-31 %
+    (and a lag with a wrong time constant by several %)."""
+    sc = load_scenario(S / "ch6_fused_1hz.yaml", {"duration": 150.0, "t_metrics_end": None})
+    res = run_closed_loop(sc)
+    told, plant = _told_vs_applied(res)
+    thr = sc.nominal.thrusters
+    no_lag = np.clip(res.log["u_cmd"], thr.f_min, thr.f_max)[:-1] @ thr.B_T.T
+    axes = [0, 2, 4, 5]                                   # X, Z, M, N (sway, roll: zero rows)
+    rms = np.sqrt(np.mean(plant[:, axes] ** 2, axis=0))
+    err = np.sqrt(np.mean((told - plant)[:, axes] ** 2, axis=0)) / rms
+    err_no_lag = np.sqrt(np.mean((no_lag - plant)[:, axes] ** 2, axis=0)) / rms
+    assert np.all(err < 0.01), err
+    assert err_no_lag.max() > 0.1 and np.all(err_no_lag > 5 * err), (err, err_no_lag)
