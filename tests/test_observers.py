@@ -16,6 +16,7 @@ from plant_sim import Plant, simulate
 from sensors import DepthSensor, Ins
 from sensors.ins import ChannelNoise
 from tests.conftest import ROOT
+from vehicle.kinematics import wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample
 
 S = ROOT / "configs" / "scenarios"
@@ -51,7 +52,14 @@ def test_pch_observer_converges_with_the_derived_sign(mares):
     res, log = _open_loop_with_observer(mares, PCHObserverGains())
     e_eta = np.array([x[1] for x in log])
     e_nu = np.array([x[2] for x in log])
-    assert abs(e_eta[0, 2]) == pytest.approx(1.0)
+    # the shaped error Hamiltonian H_se of eq 6.26 is non-increasing along the run (H_se' <= 0,
+    # to the round-off of holding 10 Hz / 50 Hz innovations) and falls by 1e3 within 5 s
+    g = PCHObserverGains()
+    e_att = wrap_angle(e_eta[:, 3:])
+    H = 0.5 * (np.einsum("ki,ij,kj->k", e_nu, mares.M, e_nu) + g.lambda_z * e_eta[:, 2] ** 2
+               + np.sum(np.array(g.Lambda2) * e_att ** 2, axis=1))
+    assert np.diff(H).max() < 1e-5 * H[0]
+    assert H[250] < 1e-3 * H[0]                          # t = 5 s (50 Hz log)
     assert np.abs(e_eta[-1, 2:]).max() < 5e-3            # depth, attitude errors -> 0 (to the bias
     #                                                      of holding a 10 Hz/50 Hz innovation)
     assert np.abs(e_nu[-1]).max() < 5e-3                 # velocities -> 0
@@ -110,7 +118,10 @@ def test_lyapunov_observer_error_decays_at_the_designed_rate():
     e = np.linalg.norm(L["est_eta"][:, :2] - res.sim.position[idx, :2], axis=1)
     w = (t >= 5.0) & (t <= 60.0)
     rate = -np.polyfit(t[w], np.log(e[w]), 1)[0]
-    assert e[0] == pytest.approx(5.0)
+    # the first accepted fix (noise-free, the velocity error still zero) removes the fraction
+    # K_fix[0] of the position error: the designed gain, not just "some correction"
+    k = int(np.argmin(np.diff(e)))
+    assert e[k + 1] / e[k] == pytest.approx(1.0 - res_obs_gain(sc)[0], abs=0.02)
     assert rate == pytest.approx(min(LyapunovGains().fix_rates), rel=0.3)
     assert e[-1] < 0.01
 
@@ -127,6 +138,13 @@ def test_lyapunov_output_feedback_close_to_state_feedback_for_250_s():
     assert of["stable"] and sf["stable"]
     assert of["est_rms_horiz_error_m"] < 0.6
     assert abs(of["rms_pos_error_m"] - sf["rms_pos_error_m"]) < 0.5
+
+
+def res_obs_gain(sc) -> np.ndarray:
+    """K_fix of the Lyapunov observer the scenario builds (recomputed from its design)."""
+    from vehicle.model import VehicleModel
+    g, M = LyapunovGains(), VehicleModel(sc.nominal).M
+    return chain_gain(0.5 * (M[0, 0] + M[1, 1]), g.bias_T, 1.0 / g.fix_rate_hz, g.fix_rates)
 
 
 @pytest.mark.parametrize("rate,bound", [(1.0, 0.5), (0.2, 0.8)])

@@ -48,6 +48,7 @@ class PCHObserverGains:
     D_o3: tuple = (100.0, 200.0, 200.0, 0.5, 30.0, 30.0)   # N s/m, N m s: velocity injection
     max_age: float = 0.5                         # s, innovations older than this are not used
     injection_sign: float = 1.0                  # +1: derived sign; -1: eq 6.27 as printed (diverges)
+                                                 # (multiplies the injection on every evaluation)
     h_max: float = 0.02                          # s, integration sub-step (forward Euler)
 
     def __post_init__(self) -> None:
@@ -100,28 +101,26 @@ class PCHObserver:
                     self._depth = s
 
     def _rhs(self, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Model (eqs 2.14-2.15) plus injection_sign x the injection of eq 6.27 (erratum sign)."""
         m, k = self.model, self.k
         e2 = eta[3:6]
         R1, R2 = J1(e2), J2(e2)
         eta_dot = np.concatenate([R1 @ nu[:3], R2 @ nu[3:]])
         force = tau - m.C(nu) @ nu - m.D(nu) @ nu - m.g(eta)
+        inj_eta, inj_force = np.zeros(6), np.zeros(6)
         ins, dep = self._ins, self._depth
         if dep is not None and t - dep.t_meas <= k.max_age:
             e_z = dep.depth - eta[2]
-            eta_dot[2] += k.D_o1 * k.lambda_z * e_z
-            force[:3] += R1.T @ np.array([0.0, 0.0, k.lambda_z * e_z])
+            inj_eta[2] = k.D_o1 * k.lambda_z * e_z
+            inj_force[:3] = R1.T @ np.array([0.0, 0.0, k.lambda_z * e_z])
         if ins is not None and t - ins.t_meas <= k.max_age:
             e_a = wrap_angle(ins.euler - e2)
-            eta_dot[3:] += self.D_o2 * self.Lambda2 * e_a
-            force[3:] += R2.T @ (self.Lambda2 * e_a)
+            inj_eta[3:] = self.D_o2 * self.Lambda2 * e_a
+            inj_force[3:] += R2.T @ (self.Lambda2 * e_a)
             e_nu = np.concatenate([ins.velocity, ins.omega]) - nu
-            force += (self.D_o3 - m.D_bar(nu)) @ e_nu
-        if k.injection_sign != 1.0:              # only for the test that shows the printed sign fails
-            base_eta = np.concatenate([R1 @ nu[:3], R2 @ nu[3:]])
-            base_force = tau - m.C(nu) @ nu - m.D(nu) @ nu - m.g(eta)
-            eta_dot = base_eta + k.injection_sign * (eta_dot - base_eta)
-            force = base_force + k.injection_sign * (force - base_force)
-        return eta_dot, m.M_inv @ force
+            inj_force += (self.D_o3 - m.D_bar(nu)) @ e_nu
+        s = k.injection_sign
+        return eta_dot + s * inj_eta, m.M_inv @ (force + s * inj_force)
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
         """Take the new samples, integrate to time t with the applied tau held, return x_hat.
