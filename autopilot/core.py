@@ -134,6 +134,9 @@ class Autopilot:
             self._pending = []
             self.estimate = est
             rec["est_eta"], rec["est_nu"] = est.eta, est.nu
+            c = self.observer.counters()           # cumulative: a fix taken / gated at this tick
+            rec["fixes_accepted"] = c.get("accepted_fixes", 0)
+            rec["fixes_rejected"] = c.get("rejected_fixes", 0)
             eta, nu = est.eta, est.nu
         if feedback is not None:
             eta, nu = feedback

@@ -43,8 +43,64 @@ def plot_run(res: SimResult, out_dir: Path, title: str) -> list[Path]:
     return paths
 
 
+def estimation_series(res) -> dict[str, np.ndarray]:
+    """The observer's estimation error (estimate - truth) at the control ticks, from a closed-loop
+    result whose log has ``est_eta`` / ``est_nu``: ``t``; ``horizontal`` (m, norm), ``depth`` (m),
+    ``roll`` / ``pitch`` / ``yaw`` (rad, wrapped to (-pi, pi], so yaw has no 2 pi jumps),
+    ``u`` / ``v`` / ``w`` (m/s) and ``speed`` (m/s, norm of the body-velocity error); and the tick
+    times at which beacon fixes were taken (``fix_accepted``) or rejected (``fix_rejected``),
+    from the observer's cumulative counters in the log (empty without them)."""
+    from vehicle.kinematics import wrap_angle
+    sim, log = res.sim, res.log
+    tc = log["t"]
+    idx = np.clip(np.searchsorted(sim.t, tc - 1e-9), 0, len(sim.t) - 1)
+    e_eta = log["est_eta"] - np.hstack([sim.position[idx], sim.euler[idx]])
+    e_att = wrap_angle(e_eta[:, 3:])
+    e_nu = log["est_nu"][:, :3] - sim.nu[idx, :3]
+    out = {"t": tc, "horizontal": np.linalg.norm(e_eta[:, :2], axis=1), "depth": e_eta[:, 2],
+           "roll": e_att[:, 0], "pitch": e_att[:, 1], "yaw": e_att[:, 2],
+           "u": e_nu[:, 0], "v": e_nu[:, 1], "w": e_nu[:, 2], "speed": np.linalg.norm(e_nu, axis=1)}
+    for key, col in (("fix_accepted", "fixes_accepted"), ("fix_rejected", "fixes_rejected")):
+        n = log.get(col)
+        out[key] = tc[np.flatnonzero(np.diff(n, prepend=0) > 0)] if n is not None else np.zeros(0)
+    return out
+
+
+def plot_estimation(res, out_dir: Path, title: str) -> Path:
+    """estimation.png: estimation error against time (horizontal, depth, attitude, velocity),
+    beacon fixes taken (green ticks) and rejected (red crosses) on the horizontal panel."""
+    e = estimation_series(res)
+    t = e["t"]
+    fig, axs = plt.subplots(4, 1, figsize=(11, 10), sharex=True)
+    ax = axs[0]
+    ax.plot(t, e["horizontal"], lw=0.8, label="|horizontal error|")
+    y0 = np.zeros_like(e["fix_accepted"])
+    ax.plot(e["fix_accepted"], y0, "|", color="tab:green", ms=8,
+            label=f"fix taken ({len(e['fix_accepted'])})")
+    ax.plot(e["fix_rejected"], np.zeros_like(e["fix_rejected"]), "x", color="tab:red", ms=7,
+            label=f"fix rejected ({len(e['fix_rejected'])})")
+    ax.set_ylabel("m"), ax.set_title("horizontal position error"), ax.legend(fontsize=7), ax.grid(True)
+    axs[1].plot(t, e["depth"], lw=0.8)
+    axs[1].set_ylabel("m"), axs[1].set_title("depth error (estimate - truth)"), axs[1].grid(True)
+    for n in ("roll", "pitch", "yaw"):
+        axs[2].plot(t, np.degrees(e[n]), lw=0.8, label=n)
+    axs[2].set_ylabel("deg"), axs[2].set_title("attitude error (wrapped)"), axs[2].legend(fontsize=7)
+    axs[2].grid(True)
+    for n in ("u", "v", "w"):
+        axs[3].plot(t, e[n], lw=0.8, label=n)
+    axs[3].set_ylabel("m/s"), axs[3].set_title("body velocity error"), axs[3].legend(fontsize=7)
+    axs[3].set_xlabel("t [s]"), axs[3].grid(True)
+    fig.suptitle(f"{title}: estimation error")
+    fig.tight_layout()
+    p = out_dir / "estimation.png"
+    fig.savefig(p, dpi=85)
+    plt.close(fig)
+    return p
+
+
 def plot_closed_loop(res, out_dir: Path, title: str) -> list[Path]:
-    """3-D path vs reference, position/attitude errors, thrust or tau, shaped Hamiltonian."""
+    """3-D path vs reference, position/attitude errors, thrust or tau, shaped Hamiltonian; with
+    an observer, also ``estimation.png`` (``plot_estimation``)."""
     from .metrics import position_errors
     from vehicle.kinematics import wrap_angle
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -88,12 +144,16 @@ def plot_closed_loop(res, out_dir: Path, title: str) -> list[Path]:
         ax.set_title("adaptive estimates theta_hat")
     else:
         for i, n in enumerate(["roll", "pitch", "yaw"]):
-            ax.plot(sim.t, np.degrees(sim.euler[:, i]), label=n)
-        ax.set_title("attitude [deg]")
+            ang = np.unwrap(sim.euler[:, i]) if n == "yaw" else sim.euler[:, i]
+            ax.plot(sim.t, np.degrees(ang), label=n)
+        ax.set_title("attitude [deg] (yaw unwrapped)")
     ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
     fig.suptitle(title)
     fig.tight_layout()
     p = out_dir / "closed_loop.png"
     fig.savefig(p, dpi=85)
     plt.close(fig)
-    return [p]
+    paths = [p]
+    if "est_eta" in log and "est_nu" in log:
+        paths.append(plot_estimation(res, out_dir, title))
+    return paths
