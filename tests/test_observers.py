@@ -172,7 +172,8 @@ def _fused(mares):
 
 
 def _ins(t, vx=1.0):
-    return InsSample(t, t, np.zeros(3), np.zeros(3), np.array([vx, 0.0, 0.0]), np.zeros(3))
+    """An INS sample of a vehicle moving north at vx from (0, 0, 5): its dead reckoning agrees."""
+    return InsSample(t, t, np.zeros(3), np.zeros(3), np.array([vx, 0.0, 0.0]), np.array([vx * t, 0.0, 5.0]))
 
 
 def test_fused_gate_rejects_an_outlier_and_keeps_the_estimate(mares):
@@ -197,7 +198,7 @@ def test_fused_compensates_latency(mares):
     late = BeaconFix(1.5, 2.02, np.array([*hist[75], 5.0]), 0.2)       # exact position at t = 1.5 s
     est = f.update(2.02, [_ins(2.02), late], np.array([4.05, 0, 0, 0, 0, 0]))
     assert f.accepted_fixes == 1
-    assert abs(f.x[0, 0]) < 0.02                                     # no spurious correction
+    assert abs(f.x[0]) < 0.02                                        # no spurious correction
     # a naive filter comparing with the current estimate would have pulled back by ~0.5 m
     assert np.linalg.norm(hist[100] - hist[75]) > 0.4
 
@@ -230,3 +231,42 @@ def test_observer_is_told_the_lagged_thruster_force():
     err_no_lag = np.sqrt(np.mean((no_lag - plant)[:, axes] ** 2, axis=0)) / rms
     assert np.all(err < 0.01), err
     assert err_no_lag.max() > 0.1 and np.all(err_no_lag > 5 * err), (err, err_no_lag)
+
+
+def _circle_with_biased_dead_reckoning(mares, drift_frame: str, duration: float = 300.0) -> np.ndarray:
+    """A vehicle on a 20 m circle at 1 m/s; the INS dead reckoning drifts by a constant body-frame
+    velocity (0.01, 0.005) m/s (velocity bias; heading bias x speed), noise-free fixes at 1 Hz
+    claiming 0.2 m. Returns the fused observer's horizontal error at the ticks."""
+    from autopilot.observers.fused import FusedGains
+    r, v, beta = 20.0, 1.0, np.array([0.01, 0.005])
+    w = v / r
+    pch = PCHObserver(mares, PCHObserverGains(), np.array([r, 0.0, 5.0, 0, 0, np.pi / 2]),
+                      nu0=np.array([v, 0, 0, 0, 0, 0]))
+    f = FusedObserver(pch, FusedGains(drift_frame=drift_frame))
+    tau = np.array([1.0 * v * 20, 0, 0, 0, 0, 0])          # about the drag at 1 m/s
+    dr = np.array([r, 0.0])
+    err = []
+    for k in range(1, int(duration / 0.02) + 1):
+        t = 0.02 * k
+        psi = np.pi / 2 + w * t
+        c, s = np.cos(psi), np.sin(psi)
+        dr = dr + 0.02 * (np.array([c * v, s * v]) + np.array([c * beta[0] - s * beta[1], s * beta[0] + c * beta[1]]))
+        truth = np.array([r * np.cos(w * t), r * np.sin(w * t)])
+        smp = [InsSample(t, t, np.array([0.0, 0.0, psi]), np.array([0.0, 0.0, w]), np.array([v, 0.0, 0.0]),
+                         np.array([dr[0], dr[1], 5.0]))]
+        if k % 50 == 0:
+            smp.append(BeaconFix(t, t, np.array([*truth, 5.0]), 0.2))
+        est = f.update(t, smp, tau)
+        err.append(np.linalg.norm(est.eta[:2] - truth))
+    return np.array(err)
+
+
+def test_fused_body_frame_drift_model_follows_a_turning_drift(mares):
+    """On a circle a body-frame dead-reckoning drift turns with the vehicle in NED: the body-frame
+    drift model (default) estimates it and the error settles near zero; the constant-NED-velocity
+    model lags the turning drift."""
+    body = _circle_with_biased_dead_reckoning(mares, "body")
+    ned = _circle_with_biased_dead_reckoning(mares, "ned")
+    tail = slice(len(body) // 2, None)
+    rms_b, rms_n = np.sqrt(np.mean(body[tail] ** 2)), np.sqrt(np.mean(ned[tail] ** 2))
+    assert rms_b < 0.01 and rms_n > 3 * rms_b, (rms_b, rms_n)

@@ -7,7 +7,7 @@ from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
 from .ekf import EKF, EKFGains
-from .fused import FusedGains, FusedObserver
+from .fused import DEAD_RECKONING, DRIFT_FRAMES, FusedGains, FusedObserver
 from .lyapunov import LyapunovGains, LyapunovObserver
 from .pch import PCHObserver, PCHObserverGains
 
@@ -49,4 +49,6 @@ def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.
     return FusedObserver(pch, FusedGains(
         drift_accel_psd=fg.number("drift_accel_psd", default=FusedGains.drift_accel_psd, nonneg=True),
         pos_psd=fg.number("pos_psd", default=FusedGains.pos_psd, nonneg=True),
-        gate_chi2=fg.number("gate_chi2", default=FusedGains.gate_chi2, positive=True)))
+        gate_chi2=fg.number("gate_chi2", default=FusedGains.gate_chi2, positive=True),
+        dead_reckoning=fg.string("dead_reckoning", default=FusedGains.dead_reckoning, choices=DEAD_RECKONING),
+        drift_frame=fg.string("drift_frame", default=FusedGains.drift_frame, choices=DRIFT_FRAMES)))

@@ -1,10 +1,20 @@
 """Fused observer (beyond the thesis): the PCH observer for INS + depth between fixes, and
-slow, late, lossy beacon fixes correcting its horizontal drift.
+slow, late, lossy beacon fixes correcting a dead-reckoned horizontal position.
 
-The PCH observer's horizontal position p_dr(t) is the integral of J1 nu1_hat and drifts
-(velocity bias, current). The fused estimate is p(t) = p_dr(t) + dp(t), where the horizontal
-correction (dp, dv) follows a constant-velocity drift model per axis, dp' = dv, dv' = noise,
-estimated with a small Kalman filter at the fixes:
+Dead reckoning p_dr(t) (``dead_reckoning``):
+- "ins" (default): the INS's own dead-reckoned position (``InsSample.position_dr``, the integral
+  of J1(measured attitude) x measured body velocity, over ground), used as increments from the
+  observer's launch pose; between INS samples (and before the first) it moves with the PCH
+  observer's velocity. Its error is the INS velocity bias and heading bias times the speed:
+  nearly constant in the body frame (T = 600 s) and blind to the ocean current;
+- "model": the PCH observer's horizontal position, the integral of J1 nu1_hat; its velocity
+  error includes the unmodelled current force (D_o3 e_nu = b: 0.01-0.04 m/s, T = 60 s).
+The fused estimate is p(t) = p_dr(t) + dp(t), where the correction (dp, d) follows a drift
+model dp' = G(t) d, d' = noise, estimated with a small Kalman filter (4 states) at the fixes:
+- ``drift_frame`` "body" (default): d is a body-frame (surge, sway) drift velocity and
+  G = R(psi_hat), the horizontal rotation by the estimated heading; over an interval the
+  filter uses the exact integral of R(psi_hat) from a history (the drift of a circle turns
+  with the vehicle); "ned": d is a NED drift velocity, G = I (the constant-velocity model);
 - latency: a fix is compared with p_dr at its own measurement time (interpolated from a short
   history) plus dp predicted to that time, and the result is predicted on to now. Because the
   correction states do not feed back into the vehicle dynamics, this equals re-predicting the
@@ -15,7 +25,13 @@ estimated with a small Kalman filter at the fixes:
   of the last fix taken, or one with a non-finite t_meas or position is rejected; a call with
   time going back returns the last estimate unchanged (the blend factor
   a = (t - t_out) / blend_s would be negative) and keeps its samples for the next call; INS,
-  depth and tau are screened by the PCH observer.
+  depth and tau are screened by the PCH observer (an INS sample with a non-finite
+  ``position_dr`` is not used for dead reckoning).
+
+Current and bias: the PCH observer's model has neither the current force b of eq 2.16 nor the
+NED current velocity (``plant_sim.current``); with "ins" dead reckoning neither reaches the
+horizontal estimate (the INS velocity is over ground), with "model" the force b does (see
+``pch``). The INS biases are not states: the drift velocity d absorbs their effect on p.
 """
 from __future__ import annotations
 
@@ -24,22 +40,42 @@ from typing import Sequence
 
 import numpy as np
 
-from vehicle.messages import BeaconFix, SensorSample
+from vehicle.messages import BeaconFix, InsSample, SensorSample
 
 from .base import COUNTERS, Estimate, History, Ledger
 from .pch import PCHObserver
 
+DEAD_RECKONING = ("ins", "model")
+DRIFT_FRAMES = ("body", "ned")
+
+
+def _rot(psi: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s], [s, c]])
+
 
 @dataclass(frozen=True)
 class FusedGains:
-    drift_accel_psd: float = 1e-4      # (m/s)^2/s, random walk of the horizontal drift velocity
-    pos_psd: float = 1e-3              # m^2/s, random walk of the position error itself
+    # from the INS spec (configs/sensors): d changes with the velocity bias, 2 sigma^2 / T =
+    # 2 (0.005)^2 / 600 = 8e-8, and the heading bias x speed, 2 (0.002 x 1 m/s)^2 / 600 = 1e-8;
+    # p_dr's own random walk is the velocity white noise x the INS period, 0.01^2 x 0.02 = 2e-6
+    drift_accel_psd: float = 1e-7      # (m/s)^2/s, random walk of the drift velocity d
+    pos_psd: float = 2e-6              # m^2/s, random walk of the position error itself
     gate_chi2: float = 13.8            # 2-dof chi-square gate (99.9 %)
     p0_pos: float = 25.0               # m^2, initial horizontal position variance
     p0_vel: float = 0.01               # (m/s)^2
     history_s: float = 20.0            # s of p_dr kept for latency compensation
     blend_s: float = 2.0               # s, a fix's correction is blended in over this time
-                                       # (no step in the estimate the LOS guidance would turn on)
+                                       # (no step in the estimate the LOS guidance would turn on;
+                                       # only the steps are blended, the drift is not delayed)
+    dead_reckoning: str = "ins"        # "ins" (INS position_dr increments) | "model" (PCH position)
+    drift_frame: str = "body"          # "body" (d in surge/sway, rotated by psi_hat) | "ned"
+
+    def __post_init__(self) -> None:
+        if self.dead_reckoning not in DEAD_RECKONING:
+            raise ValueError(f"dead_reckoning must be one of {DEAD_RECKONING}, got {self.dead_reckoning!r}")
+        if self.drift_frame not in DRIFT_FRAMES:
+            raise ValueError(f"drift_frame must be one of {DRIFT_FRAMES}, got {self.drift_frame!r}")
 
 
 class FusedObserver:
@@ -47,11 +83,18 @@ class FusedObserver:
         self.pch = pch
         self.k = gains
         self.t_fix = pch.t                                  # time of the correction state
-        self.x = np.zeros((2, 2))                           # per axis (x, y): [dp, dv]
-        self.P = np.array([np.diag([gains.p0_pos, gains.p0_vel])] * 2)
-        self._hist = History(pch.t, pch.eta[:2], gains.history_s)
+        self.x = np.zeros(4)                                # [dp_N, dp_E, d_1, d_2]
+        self.P = np.diag([gains.p0_pos] * 2 + [gains.p0_vel] * 2)
+        self._p_dr = pch.eta[:2].copy()                     # dead-reckoned position at self.t
+        self._gamma = np.zeros(4)                           # integral of G(t) dt (2 x 2, flat)
+        # history of [p_dr (2), Gamma (4)] for latency compensation
+        self._hist = History(pch.t, np.concatenate([self._p_dr, self._gamma]), gains.history_s)
+        self._gamma_fix = self._gamma.copy()                # Gamma at t_fix
+        self._ins_origin: tuple[np.ndarray, np.ndarray] | None = None   # (position_dr, p_dr) at the first INS
+        self._ins_last: InsSample | None = None
         self.accepted_fixes = 0
-        self._shown = np.zeros(2)                           # correction in the output, blended
+        self._shown = np.zeros(2)                           # correction in the output
+        self._jump = np.zeros(2)                            # part of the fix steps not yet shown
         self.t = pch.t                                      # time of the last output
         self._book = Ledger()
 
@@ -72,21 +115,30 @@ class FusedObserver:
 
     def _estimate(self, t: float) -> Estimate:
         eta = self.pch.eta.copy()
-        eta[:2] += self._shown
+        eta[:2] = self._p_dr + self._shown
         return Estimate(t, eta, self.pch.nu.copy())
 
-    def _predict(self, dt: float) -> None:
-        F = np.array([[1.0, dt], [0.0, 1.0]])
+    def _predict(self, dt: float, G: np.ndarray) -> None:
+        """Move (dp, d) on by dt, with G the integral of the drift rotation over the interval
+        (dp += G d); process noise of the random walks of d and dp (G / dt as the mean rotation)."""
+        if dt <= 0:
+            return
+        F = np.eye(4)
+        F[:2, 2:] = G
         q, qp = self.k.drift_accel_psd, self.k.pos_psd
-        Q = np.array([[qp * dt + q * dt ** 3 / 3, q * dt ** 2 / 2], [q * dt ** 2 / 2, q * dt]])
-        for a in range(2):
-            self.x[a] = F @ self.x[a]
-            self.P[a] = F @ self.P[a] @ F.T + Q
+        Rm = G / dt
+        Q = np.zeros((4, 4))
+        Q[:2, :2] = np.eye(2) * (qp * dt + q * dt ** 3 / 3)
+        Q[:2, 2:] = Rm * (q * dt ** 2 / 2)
+        Q[2:, :2] = Q[:2, 2:].T
+        Q[2:, 2:] = np.eye(2) * (q * dt)
+        self.x = F @ self.x
+        self.P = F @ self.P @ F.T + Q
 
     def _fix(self, f: BeaconFix) -> None:
         n = self._book.n
-        p_dr = self._hist.at(f.t_meas)
-        if p_dr is None or not np.all(np.isfinite(f.position)):
+        h = self._hist.at(f.t_meas)
+        if h is None or not np.all(np.isfinite(f.position)):
             n["rejected_fixes"] += 1            # too old for the history, or malformed
             return
         if f.t_meas < self.t_fix - 1e-9:
@@ -96,37 +148,72 @@ class FusedObserver:
         if not self._book.is_new(f):            # a repeat of the last fix taken
             n["rejected_fixes"] += 1
             return
+        p_dr, gamma = h[:2], h[2:]
         x_save, P_save = self.x.copy(), self.P.copy()
-        self._predict(f.t_meas - self.t_fix)
-        innov = f.position[:2] - (p_dr + self.x[:, 0])
-        R = max(f.sigma, 1e-3) ** 2
-        S = np.array([self.P[a][0, 0] + R for a in range(2)])
-        if float(np.sum(innov ** 2 / S)) > self.k.gate_chi2:
+        self._predict(f.t_meas - self.t_fix, (gamma - self._gamma_fix).reshape(2, 2))
+        innov = f.position[:2] - (p_dr + self.x[:2])
+        S = self.P[:2, :2] + np.eye(2) * max(f.sigma, 1e-3) ** 2
+        S_inv = np.linalg.inv(S)
+        if float(innov @ S_inv @ innov) > self.k.gate_chi2:
             self.x, self.P = x_save, P_save     # reject: leave the filter as it was
             n["rejected_fixes"] += 1
             return
-        for a in range(2):
-            K = self.P[a][:, 0] / S[a]
-            self.x[a] = self.x[a] + K * innov[a]
-            self.P[a] = self.P[a] - np.outer(K, self.P[a][0, :])
+        K = self.P[:, :2] @ S_inv
+        self.x = self.x + K @ innov
+        self.P = self.P - K @ self.P[:2, :]
+        self.P = 0.5 * (self.P + self.P.T)
         self.t_fix = f.t_meas
+        self._gamma_fix = gamma.copy()
         self._book.taken(f)
         self.accepted_fixes += 1
+
+    def _correction_now(self) -> np.ndarray:
+        """dp predicted from t_fix to the latest history time (dp + G d)."""
+        G = (self._gamma - self._gamma_fix).reshape(2, 2)
+        return self.x[:2] + G @ self.x[2:]
+
+    def _dead_reckon(self, t: float, p_model_step: np.ndarray, est: Estimate) -> None:
+        """Move p_dr and Gamma from self.t to t."""
+        dt = max(t - self.t, 0.0)
+        G = _rot(est.eta[5]) if self.k.drift_frame == "body" else np.eye(2)
+        self._gamma = self._gamma + G.ravel() * dt
+        if self.k.dead_reckoning == "model":
+            self._p_dr = self._p_dr + p_model_step
+            return
+        s = self.pch.ins                                  # newest INS taken by the PCH observer
+        if s is not None and np.all(np.isfinite(s.position_dr)) and (
+                self._ins_last is None or s.t_meas > self._ins_last.t_meas):
+            self._ins_last = s
+        ins = self._ins_last
+        v_ned = _rot(est.eta[5]) @ est.nu[:2]           # the PCH velocity (between INS samples)
+        if ins is None:
+            self._p_dr = self._p_dr + p_model_step
+            return
+        if self._ins_origin is None:
+            self._ins_origin = (ins.position_dr[:2].copy(),
+                                self._p_dr - v_ned * max(t - ins.t_meas, 0.0))
+        dr0, p0 = self._ins_origin
+        self._p_dr = p0 + (ins.position_dr[:2] - dr0) + v_ned * max(t - ins.t_meas, 0.0)
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
         if self._book.going_back(t, self.t, samples):
             return self._estimate(self.t)
         samples = self._book.release(samples)
         fixes = self._book.admit(s for s in samples if isinstance(s, BeaconFix))
-        est = self.pch.update(t, [s for s in samples if not isinstance(s, BeaconFix)], tau)
-        self._hist.append(est.t, est.eta[:2])
+        others = [s for s in samples if not isinstance(s, BeaconFix)]
+        p_before = self.pch.eta[:2].copy()
+        est = self.pch.update(t, others, tau)
+        self._dead_reckon(t, est.eta[:2] - p_before, est)
+        self._hist.append(est.t, np.concatenate([self._p_dr, self._gamma]))
+        before = self._correction_now()
         for f in fixes:
             self._fix(f)
-        dt = t - self.t_fix
-        target = self.x[:, 0] + self.x[:, 1] * dt            # correction predicted to now
+        target = self._correction_now()                       # correction predicted to now
+        # the step a fix makes is blended in over blend_s; the drift in between is not delayed
         a = 1.0 if self.k.blend_s <= 0 else min(1.0, max(0.0, t - self.t) / self.k.blend_s)
-        self._shown = self._shown + a * (target - self._shown)
+        self._jump = (1.0 - a) * (self._jump + before - target)
+        self._shown = target + self._jump
         self.t = t
         eta = est.eta.copy()
-        eta[:2] += self._shown
+        eta[:2] = self._p_dr + self._shown
         return Estimate(t, eta, est.nu)

@@ -74,6 +74,11 @@ class PCHObserver:
         self._book = Ledger()
 
     @property
+    def ins(self) -> InsSample | None:
+        """The newest well-formed INS sample taken (by t_meas), or None."""
+        return self._ins
+
+    @property
     def n_rejected(self) -> int:
         """Malformed INS / depth samples (same as ``counters()["rejected_samples"]``)."""
         return self._book.n["rejected_samples"]
