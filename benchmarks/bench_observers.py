@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from autopilot.observers.ekf import EKF, EKFGains  # noqa: E402
-from autopilot.observers.fused import FusedObserver  # noqa: E402
+from autopilot.observers.fused import FusedGains, FusedObserver  # noqa: E402
 from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver  # noqa: E402
 from autopilot.observers.pch import PCHObserver, PCHObserverGains  # noqa: E402
 from vehicle.messages import BeaconFix, DepthSample, InsSample  # noqa: E402
@@ -33,7 +33,8 @@ def bench(make, n=3000) -> float:
     t, total = 0.0, 0.0
     for k in range(n):
         t += 0.02
-        s = [InsSample(t, t, np.array([0.0, 0.0, 0.02 * t]), np.array([0, 0, 0.02]), np.array([1.0, 0, 0]), np.zeros(3))]
+        s = [InsSample(t, t, np.array([0.0, 0.0, 0.02 * t]), np.array([0, 0, 0.02]), np.array([1.0, 0, 0]),
+                       np.array([t, 0.0, 5.0]))]
         if k % 5 == 0:
             s.append(DepthSample(t, t, 5.0))
         if k % 50 == 0:
@@ -50,16 +51,21 @@ def main() -> None:
     nu0 = np.array([1.0, 0, 0, 0, 0, 0])
     makers = {
         "PCH (INS + depth)": lambda: PCHObserver(m, PCHObserverGains(), eta0, nu0),
-        "fused (PCH + beacon KF)": lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0)),
+        "fused (PCH + INS DR + body-frame drift KF, 4 states)":
+            lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0)),
+        "fused, old form (model DR, NED drift)":
+            lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0),
+                                  FusedGains(dead_reckoning="model", drift_frame="ned")),
         "Lyapunov (fixes + attitude)": lambda: LyapunovObserver(m, LyapunovGains(), eta0, nu0),
-        "EKF (12 states, numerical Jacobian)": lambda: EKF(m, EKFGains(), eta0, nu0),
+        "EKF (18 states: + INS attitude / velocity bias; numerical Jacobian)":
+            lambda: EKF(m, EKFGains(), eta0, nu0),
     }
-    t = Table(title="observer update() at 50 Hz")
+    t = Table(title="observer update() at 50 Hz (median of 3 runs)")
     t.add_column("observer")
     t.add_column("us/update", justify="right")
     for name, mk in makers.items():
-        t.add_row(name, f"{bench(mk):.0f}")
-    Console(width=100).print(t)
+        t.add_row(name, f"{sorted(bench(mk) for _ in range(3))[1]:.0f}")
+    Console(width=110).print(t)
 
 
 if __name__ == "__main__":

@@ -158,9 +158,12 @@ def test_fused_beats_pch_with_a_slow_lossy_beacon(rate, bound):
         load_scenario(S / f"ch6_fused_{tag}.yaml", {**over, "observer": {"type": "ekf"}})))
     assert fused["stable"] and ekf["stable"]
     assert fused["est_rms_horiz_error_m"] < bound
-    assert fused["est_rms_horiz_error_m"] < pch["est_rms_horiz_error_m"]
-    # finding (README): the EKF's full covariance beats the fused observer's fixed structure
-    assert ekf["est_rms_horiz_error_m"] < fused["est_rms_horiz_error_m"]
+    assert fused["est_rms_horiz_error_m"] < 0.5 * pch["est_rms_horiz_error_m"]
+    # the fused observer's INS dead reckoning + body-frame drift model is within 1.5x of the
+    # 18-state EKF over 300 s (measured 0.096 / 0.073 m at 1 Hz, 0.183 / 0.145 m at 0.2 Hz;
+    # over 800 s 0.083 / 0.080 and 0.150 / 0.127); the former NED constant-velocity drift on
+    # the PCH position was 2.2x / 2.5x (0.179 / 0.080 at 1 Hz over 400 s)
+    assert fused["est_rms_horiz_error_m"] < 1.5 * ekf["est_rms_horiz_error_m"]
     if rate == 1.0:
         assert fused["rejected_fixes"] >= 1                 # 2 % outliers: some are gated out
 

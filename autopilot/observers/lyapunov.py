@@ -29,6 +29,11 @@ exp(-lambda_i Ts) (scipy.signal.place_poles on the dual system). The observer is
 exponentially stable for the linear chain with rate min(lambda); ``decay_rates`` reports it,
 and the tests fit the decay of a noise-free run against it.
 
+Current and bias: x3 is the current bias b of eq 2.16 (an earth-frame force on x, y, z, with
+the observer's own time constant ``bias_T``), estimated from the fixes and the depth; the NED
+current velocity of the plant (``plant_sim.current``) is not modelled (b absorbs its drag), nor
+are the INS biases (the attitude is corrected towards the INS attitude).
+
 Inputs from a bus follow the rules of ``base`` (``counters()``): the INS channel holds its newest
 sample by t_meas, a depth sample older than (or repeating) the newest depth taken is ignored
 rather than applied, samples with a non-finite t_meas or value are rejected, a call with time

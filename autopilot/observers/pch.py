@@ -19,6 +19,12 @@ the sample is older than ``max_age``). Between calls the observer integrates wit
 Euler sub-steps of at most ``h_max``. Horizontal position is the integral of J1 nu1_hat:
 without position fixes it drifts (the thesis says so too).
 
+Current and bias: the model has neither the ocean-current bias b of eq 2.16 nor the NED
+current velocity of the plant (``plant_sim.current``), nor the INS biases. The INS velocity
+injection absorbs a force bias with a steady velocity error D_o3 e_nu = J^T b (about b / 100
+m/s in surge, b / 200 in sway: 0.01-0.04 m/s for the ch6 current), which the horizontal position
+integrates; the current velocity only changes the drag (the INS velocity is over ground).
+
 Inputs from a bus follow the rules of ``base`` (``counters()``): each channel holds its newest
 sample by t_meas (an older one arriving later is ignored), a sample with a non-finite t_meas or
 value is rejected, a call with time going back returns x_hat unchanged and keeps its samples for
