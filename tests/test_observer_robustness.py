@@ -240,3 +240,22 @@ def test_ekf_drops_a_sample_older_than_max_age(max_age, dropped, mares):
                 + [(1.1, [], None)])
     assert same(e, e_ref)
     assert ekf.counters()["late_dropped"] == int(dropped)
+
+
+def test_fused_dead_reckoning_skips_a_non_finite_position_dr(mares):
+    """The fused observer dead-reckons with the INS position_dr increments; a sample whose
+    position_dr is not finite (its other fields are) is not used for that: the horizontal
+    estimate stays finite and moves on with the PCH velocity instead of jumping."""
+    pch = PCHObserver(mares, PCHObserverGains(), np.array([0.0, 0.0, 5.0, 0, 0, 0]),
+                      nu0=np.array([1.0, 0, 0, 0, 0, 0]))
+    f = FusedObserver(pch)
+
+    def smp(t, dr):
+        return InsSample(t, t, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0]), np.asarray(dr, dtype=float))
+    for k in range(1, 51):
+        est = f.update(0.02 * k, [smp(0.02 * k, [0.02 * k, 0.0, 5.0])], np.array([20.0, 0, 0, 0, 0, 0]))
+    before = est.eta[:2].copy()
+    assert before == pytest.approx([1.0, 0.0], abs=1e-9)          # the INS increments, exactly
+    est = f.update(1.02, [smp(1.02, [np.nan, 0.0, 5.0])], np.array([20.0, 0, 0, 0, 0, 0]))
+    assert np.all(np.isfinite(est.eta))
+    assert np.linalg.norm(est.eta[:2] - before - [0.02, 0.0]) < 0.005

@@ -190,8 +190,8 @@ class FusedObserver:
             self._p_dr = self._p_dr + p_model_step
             return
         if self._ins_origin is None:
-            self._ins_origin = (ins.position_dr[:2].copy(),
-                                self._p_dr - v_ned * max(t - ins.t_meas, 0.0))
+            self._ins_origin = (ins.position_dr[:2].copy(),        # p_dr moved on to t first
+                                self._p_dr + p_model_step - v_ned * max(t - ins.t_meas, 0.0))
         dr0, p0 = self._ins_origin
         self._p_dr = p0 + (ins.position_dr[:2] - dr0) + v_ned * max(t - ins.t_meas, 0.0)
 
