@@ -7,7 +7,8 @@
 The matrix: every chapter 5/6 scenario with the underactuated law, and the two runs of the
 issue (ch6_fused_1hz at r = 30 m with a 0.5 Hz beacon; ch5_spiral with a 1.6x current bias),
 each in state feedback and in output feedback with each observer (pch, fused, lyapunov, ekf).
-The ch5 scenarios get the ch6 sensor suite (slow beacon at 1 Hz) and the ch6 launch error.
+The ch5 scenarios get the ch6 sensor suite (slow beacon at 1 Hz) and the ch6 launch error;
+the ch6 scenarios keep their own (ch6_lyapunov_observer: 5 m, which the PCH observer cannot see).
 Criteria: no capsize (|roll| < pi/2 throughout), roll after settling <= 0.5 rad, output-feedback
 tracking RMS <= 1.5 x state feedback on the same run. Output: a table, results.json and
 robustness.png in runs/study_robustness/. Runs fan out on a process pool (``--workers``).
@@ -55,8 +56,9 @@ def case_overrides(label: str, form: str, observer: str | None) -> tuple[Path, d
     from batch.scenario import merge
     name, extra = CASES[label]
     ov = merge(extra, {"controller": {"form": form}})
-    obs = {"type": observer or "fused", "feedback": "truth" if observer is None else "estimate",
-           "initial_error": CH6_ERROR}
+    obs = {"type": observer or "fused", "feedback": "truth" if observer is None else "estimate"}
+    if label.startswith(("ch5", "issue_spiral")):      # no observer in the file: the ch6 launch error
+        obs["initial_error"] = CH6_ERROR
     return SC / name, merge(ov, {"observer": obs})
 
 
@@ -72,8 +74,15 @@ def run_one(label: str, form: str, observer: str | None, duration: float | None 
     res = run_closed_loop(sc)
     m = closed_loop_metrics(sc, res)
     roll = res.sim.euler[:, 0]
+    L = res.log
+    tc = L["t"]
+    win = (tc >= sc.t_settle) & (tc <= (sc.t_metrics_end or np.inf))
+    p_hat = L["est_eta"][:, :3] if "est_eta" in L else None
+    own = (float(np.sqrt(np.mean(np.sum((p_hat - L["ref_eta"][:, :3]) ** 2, axis=1)[win])))
+           if p_hat is not None else float("nan"))
     return {"case": label, "form": form, "observer": observer or "state",
             "rms_pos_error_m": m["rms_pos_error_m"],
+            "rms_est_tracking_m": own,      # the estimate vs the reference: what the law sees
             "max_roll_rad": float(np.nanmax(np.abs(roll))),
             "max_roll_after_settle_rad": m["max_abs_roll_rad_after_settle"],
             "capsized": bool(np.nanmax(np.abs(roll)) > math.pi / 2),
@@ -197,14 +206,15 @@ def main(argv: list[str] | None = None) -> int:
             prog.advance(task)
     judged = judge(rows)
     table = Table(title=f"underactuated PCH, {args.form} form: output feedback vs state feedback")
-    for col in ("case", "observer", "SF RMS m", "OF RMS m", "ratio", "max roll after settle",
+    for col in ("case", "observer", "SF RMS m", "OF RMS m", "ratio", "est vs ref m", "max roll after settle",
                 "capsized", "sat after settle", "est horiz m", "slip s", "pass"):
         table.add_column(col)
     order = {c: i for i, c in enumerate(CASES)}
     for r in sorted(judged, key=lambda r: (order[r["case"]], OBSERVERS.index(r["observer"]))):
         est = r.get("est_rms_horiz_error_m")
         table.add_row(r["case"], r["observer"], f"{r['sf_rms_m']:.2f}", f"{r['rms_pos_error_m']:.2f}",
-                      f"{r['ratio']:.2f}", f"{r['max_roll_after_settle_rad']:.2f}", str(r["capsized"]),
+                      f"{r['ratio']:.2f}", f"{r.get('rms_est_tracking_m', float('nan')):.2f}",
+                      f"{r['max_roll_after_settle_rad']:.2f}", str(r["capsized"]),
                       f"{r.get('saturated_after_settle', float('nan')):.2f}",
                       "-" if est is None else f"{est:.2f}", f"{r.get('path_slip_s', 0.0):.0f}",
                       "yes" if r["pass"] else "NO")

@@ -120,11 +120,11 @@ def test_pacing_slows_the_path_clock_only_when_behind():
     def traj(t):                                     # along x at 1 m/s
         z = np.zeros(6)
         return Reference(np.array([t, 0, 5, 0, 0, 0.0]), np.array([1.0, 0, 0, 0, 0, 0]), z, z)
-    pc = Pacing(d0=3.0, d1=4.0, rho_min=0.1)
+    pc = Pacing(d0=3.0, d1=4.0, rho_min=0.1, rho_max=1.5)
     for k in range(100):                              # on schedule: rho = 1
         t = 0.1 * k
         pc(t, np.array([t, 0.0, 5.0]), traj)
-    assert pc.rho == 1.0 and pc.slip == pytest.approx(0.0, abs=1e-12)
+    assert pc.slip == pytest.approx(0.0, abs=1e-12)   # never ahead of real time
     taus = []
     for k in range(100, 400):                         # the vehicle stops at x = 10 m
         t = 0.1 * k
@@ -134,9 +134,19 @@ def test_pacing_slows_the_path_clock_only_when_behind():
     assert lag > 3.0 + 4.0 * (1 - 0.1)                # past the lag where rho = rho_min ...
     assert taus[-1] - taus[-101] == pytest.approx(0.1 * 10.0, rel=0.02)   # ... it creeps at rho_min
     assert pc.rho == pytest.approx(0.1)
-    assert pc.slip > 20.0
+    slip = pc.slip
+    assert slip > 20.0
+    t, x = 40.0, 10.0                                 # the vehicle goes on at 1.2 m/s: the clock
+    while t < 200.0:                                  # runs fast until the slip is made up
+        t += 0.1
+        x += 0.12
+        ref = pc(t, np.array([x, 0.0, 5.0]), traj)
+        assert ref.eta[0] - x > -1e-9 or pc.slip == 0.0   # the target is never behind the vehicle
+    assert pc.slip == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(ValueError):
         Pacing(d1=0.0)
+    with pytest.raises(ValueError):
+        Pacing(rho_max=0.9)
 
 
 # --- closed loop: the two runs of the issue -----------------------------------------------
@@ -168,3 +178,22 @@ def test_bounded_form_survives_the_issue_runs_in_output_feedback(study, case, ob
     assert of["rms_pos_error_m"] <= 1.5 * sf["rms_pos_error_m"]
     assert of["rms_pos_error_m"] < 6.0                 # follows the (paced) path
     assert of["path_slip_s"] < 0.5 * 800               # and does not just wait
+
+
+def test_heading_filter_smooths_steps_and_crosses_pi():
+    from autopilot.guidance.guidance import HeadingFilter
+    f = HeadingFilter(1.0)
+    assert np.allclose(f(0.0, np.array([0.0, 3.1])), [0.0, 3.1])
+    out = f(0.02, np.array([0.2, -3.1]))              # a 0.2 rad pitch step; psi crosses +-pi
+    a = 1.0 - math.exp(-0.02)
+    assert out[0] == pytest.approx(0.2 * a)
+    d = math.remainder(-3.1 - 3.1, 2 * math.pi)       # +0.083 rad the short way round
+    assert math.remainder(out[1] - (3.1 + a * d), 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    assert abs(math.remainder(out[1] - (-3.1), 2 * math.pi)) < math.pi   # near the target
+    for k in range(2, 500):                           # converges on the held target
+        out = f(0.02 * k, np.array([0.2, -3.1]))
+    assert out[0] == pytest.approx(0.2, abs=1e-3)
+    assert math.remainder(out[1] + 3.1, 2 * math.pi) == pytest.approx(0.0, abs=1e-3)
+    assert np.allclose(HeadingFilter(0.0)(5.0, np.array([0.1, 2.0])), [0.1, 2.0])
+    with pytest.raises(ValueError):
+        HeadingFilter(-1.0)

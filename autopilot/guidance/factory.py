@@ -9,7 +9,7 @@ import numpy as np
 
 from vehicle.config import Section
 
-from .guidance import Guidance, LOSGuidance, Pacing, TrajectoryGuidance, Trajectory
+from .guidance import Guidance, HeadingFilter, LOSGuidance, Pacing, TrajectoryGuidance, Trajectory
 from .los import LineOfSight
 from .trajectories import Helix, SpeedProfile, Waypoints
 
@@ -52,7 +52,7 @@ def build_reference(sec: Section, duration: float):
                  z_max=z_max)
 
 
-PACING_KEYS = ("d0", "d1", "rho_min", "rho_max")   # controller.pacing, the bounded law's path clock
+PACING_KEYS = ("d0", "d1", "rho_min", "rho_max", "heading_T")   # controller.pacing, the bounded law's path clock
 
 
 def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
@@ -62,11 +62,12 @@ def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
         return TrajectoryGuidance(trajectory)
     los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
                       controller.number("los_min_distance", "m", default=0.5, positive=True))
-    pacing = None
+    pacing = heading = None
     if controller.string("form", default="thesis") == "bounded":   # the bounded law's path clock
         pc = controller.section("pacing", default={}).check_keys(PACING_KEYS)
-        pacing = Pacing(pc.number("d0", "m", default=3.0, nonneg=True),
+        pacing = Pacing(pc.number("d0", "m", default=2.0, nonneg=True),
                         pc.number("d1", "m", default=4.0, positive=True),
                         pc.number("rho_min", default=0.1, positive=True, hi=1.0),
-                        pc.number("rho_max", default=1.5, lo=1.0))
-    return LOSGuidance(trajectory, los, pacing)
+                        pc.number("rho_max", default=1.2, lo=1.0))
+        heading = HeadingFilter(pc.number("heading_T", "s", default=1.0, nonneg=True))
+    return LOSGuidance(trajectory, los, pacing, heading)

@@ -9,6 +9,7 @@ scored against, the second what the law is given.
 """
 from __future__ import annotations
 
+import math
 from typing import Callable, Protocol
 
 import numpy as np
@@ -47,8 +48,8 @@ class Pacing:
     of cutting across it to catch up at a speed it cannot hold. ``slip`` = t - tau is the
     schedule slip, reported with the tracking error."""
 
-    def __init__(self, d0: float = 3.0, d1: float = 4.0, rho_min: float = 0.1,
-                 rho_max: float = 1.5) -> None:
+    def __init__(self, d0: float = 2.0, d1: float = 4.0, rho_min: float = 0.1,
+                 rho_max: float = 1.2) -> None:
         if not (d0 >= 0 and d1 > 0 and 0 < rho_min <= 1 <= rho_max):
             raise ValueError("pacing needs d0 >= 0 m, d1 > 0 m and 0 < rho_min <= 1 <= rho_max")
         self.d0, self.d1 = float(d0), float(d1)
@@ -76,14 +77,45 @@ class Pacing:
         return 0.0 if self.tau is None or self._t is None else self._t - self.tau
 
 
+class HeadingFilter:
+    """First-order low-pass (time constant T) of the LOS angles (theta_d, psi_d), on the
+    circle: an observer that corrects its position in steps at each beacon fix (the Lyapunov
+    observer: up to 0.4 m per fix) turns every step into a step of psi_d of up to
+    0.4 m / look-ahead; unfiltered, each saturates the 10 N m yaw actuator."""
+
+    def __init__(self, T: float) -> None:
+        if T < 0:
+            raise ValueError("the heading filter needs T >= 0 s")
+        self.T = float(T)
+        self._x: np.ndarray | None = None
+        self._t: float | None = None
+
+    def __call__(self, t: float, angles: np.ndarray) -> np.ndarray:
+        if self._x is None or self._t is None or self.T == 0:
+            self._x, self._t = np.array(angles, dtype=float), float(t)
+            return self._x.copy()
+        dt = float(t) - self._t
+        self._t = float(t)
+        if dt > 0:
+            d = np.remainder(np.asarray(angles) - self._x + math.pi, 2 * math.pi) - math.pi
+            self._x = self._x + (1.0 - math.exp(-dt / self.T)) * d
+        # keep psi within pi of the target (the LOS unwraps near the vehicle's yaw)
+        self._x = angles + (np.remainder(self._x - angles + math.pi, 2 * math.pi) - math.pi)
+        return self._x.copy()
+
+
 class LOSGuidance:
-    def __init__(self, trajectory: Trajectory, los: LineOfSight, pacing: Pacing | None = None) -> None:
+    def __init__(self, trajectory: Trajectory, los: LineOfSight, pacing: Pacing | None = None,
+                 heading_filter: HeadingFilter | None = None) -> None:
         self.trajectory = trajectory
         self.los = los
         self.pacing = pacing
+        self.heading_filter = heading_filter
 
     def __call__(self, t: float, eta: np.ndarray) -> tuple[Reference, Reference]:
         ref = self.trajectory(t) if self.pacing is None else self.pacing(t, eta, self.trajectory)
         theta_d, psi_d = self.los(eta[:3], ref.eta[:3], ref.eta_dot[:3], eta[5])
+        if self.heading_filter is not None:
+            theta_d, psi_d = self.heading_filter(t, np.array([theta_d, psi_d]))
         eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])        # phi_d = phi (eq 5.1-5.2)
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)
