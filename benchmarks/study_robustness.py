@@ -160,14 +160,15 @@ def diagnose(out: Path) -> None:
     for a in (ax[1], ax[2]):
         a.axhline(N_max, color="k", ls="--", lw=0.8, label="yaw authority N_max")
         a.set_yscale("log")
+        a.set_ylim(1e-2, 1e3)
         a.set_ylabel("N m")
     ax[0].set_ylabel("rad")
     ax[3].set_ylabel("rad")
     ax[3].set_xlabel("t (s)")
     for a in ax:
         a.legend(fontsize=8, loc="upper left")
-    fig.suptitle("ch5_spiral with a 1.6x current: the yaw demand exceeds the 10 N m authority, "
-                 "the Munk moment takes it, roll is pumped")
+    fig.suptitle("ch5_spiral, current bias x1.6: the thesis law asks up to 150 N m of a 10 N m yaw actuator, "
+                 "the Munk moment takes the heading, roll is pumped")
     fig.savefig(out / "diagnosis_spiral_strong.png", dpi=110)
     plt.close(fig)
     print(f"wrote {out / 'diagnosis_spiral_strong.png'}")
