@@ -167,8 +167,10 @@ def test_thesis_law_capsizes_on_the_strong_current_spiral(study):
     assert r["saturated_after_settle"] > 0.3
 
 
-@pytest.mark.parametrize("case,observer", [("issue_spiral_strong", "fused"),
-                                           ("issue_r30_beacon05", "ekf")])
+# study_robustness.py (800 s): ratio 1.00 (EKF, spiral) and 0.98 (fused, r = 30 m); the
+# criteria below leave the margin a chaotic closed loop needs across platforms
+@pytest.mark.parametrize("case,observer", [("issue_spiral_strong", "ekf"),
+                                           ("issue_r30_beacon05", "fused")])
 def test_bounded_form_survives_the_issue_runs_in_output_feedback(study, case, observer):
     sf = study.run_one(case, "bounded", None)
     of = study.run_one(case, "bounded", observer)

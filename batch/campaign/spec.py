@@ -30,7 +30,6 @@ run's failure row.
 from __future__ import annotations
 
 import copy
-import difflib
 import hashlib
 import itertools
 import json
@@ -39,12 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from vehicle.config import ConfigError, load_yaml
-
-# the scenario file's top-level keys (batch/scenario.py)
-SCENARIO_KEYS = ("name", "description", "vehicle", "sensors", "sensor_overrides", "seed",
-                 "duration", "t_settle", "t_metrics_end", "plant", "current", "initial",
-                 "command", "reference", "controller", "observer", "true_vehicle")
+from batch.scenario import TOP_KEYS as SCENARIO_KEYS   # the scenario file's top-level keys
+from vehicle.config import ConfigError, load_yaml, unknown_key
 RESERVED = ("run_id", "group", "seed", "failure", "worker")
 METRICS = ("rms_pos_error_m", "max_pos_error_m", "final_pos_error_m", "rms_att_error_rad",
            "max_abs_roll_rad", "max_abs_roll_rad_after_settle", "t_capsize_s",
@@ -118,15 +113,15 @@ def _err(src: str, where: str, msg: str) -> ConfigError:
 
 
 def _hint(key: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(key, list(known), n=1, cutoff=0.6)
-    return f" (did you mean '{close[0]}'?)" if close else f" (known: {', '.join(known)})"
+    """`` (did you mean 'x'?)`` or `` (known keys: ...)``, as the scenario loader says it."""
+    return unknown_key(key, known)[len("unknown key"):]
 
 
 def _check_keys(data: Mapping, known: Sequence[str], src: str, where: str) -> None:
     for k in data:
         if k not in known:
             w = f"{where}.{k}" if where else str(k)
-            raise _err(src, w, f"unknown key{_hint(str(k), known)}")
+            raise _err(src, w, unknown_key(k, known))
 
 
 def _mapping(v: Any, src: str, where: str) -> dict:
