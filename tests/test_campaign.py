@@ -10,6 +10,7 @@ import textwrap
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -75,6 +76,13 @@ def read_rows(path: Path) -> tuple[list[str], list[dict]]:
 
 
 # ------------------------------------------------------------------------- the tiny campaign
+def ok_med(rows, scale):
+    """The median RMS, as the envelope table prints it, of the good pch runs at one scale."""
+    x = sorted(float(r["rms_pos_error_m"]) for r in rows
+               if r["group"] == "pch" and not r["failure"] and float(r["current_scale"]) == scale)
+    return f"{float(np.median(x)):.3g}"
+
+
 def test_tiny_campaign_on_local_cluster_rows_failures_and_resume(tmp_path, capsys):
     from batch.campaign.cli import main
     camp = write(tmp_path, TINY)
@@ -122,6 +130,9 @@ def test_tiny_campaign_on_local_cluster_rows_failures_and_resume(tmp_path, capsy
     assert s["groups"]["pch"]["by_axis"]["added_mass_scale"]["1.0"]["failure_rate"] == 0.0
     assert s["groups"]["pch_unstable"]["all"]["failures"] == {"config error": 2, "diverged": 2}
     assert "| pch |" in (out / "summary.md").read_text()
+    env = (out / "envelope.md").read_text().splitlines()   # a row per group, a cell per value
+    pch_row = next(line for line in env if line.startswith("| pch |"))
+    assert pch_row.count("(") == 2 and f"{ok_med(rows, 0.5)} (1/" in pch_row
 
     # resume: the second invocation runs nothing (no cluster needed) and leaves the table as it was
     before = (out / "runs.csv").read_bytes()

@@ -117,10 +117,33 @@ def rich_table(summary: dict):
     return t
 
 
+def envelope_markdown(c: Campaign, rows: list[dict]) -> str:
+    """The envelope as a table: a row per group, a column per value of the envelope axis;
+    each cell is the median metric over the runs that did not fail and the failures k/n."""
+    axis = next((a for a in c.axes if a.name == c.plots.envelope), None)
+    if axis is None:
+        return ""
+    m = c.plots.metric
+    lines = [f"median {m} (failed / runs) against {axis.name}", "",
+             "| group | " + " | ".join(f"{axis.name} = {v}" for v in axis.values) + " |",
+             "|---|" + "---|" * len(axis.values)]
+    for g in c.groups:
+        cells = []
+        for v in axis.values:
+            s = stats(select(rows, group=g.name, **{axis.name: v}))
+            med = _cell(s, m) if m in s else "-"
+            cells.append(f"{med} ({s['n_failed']}/{s['n']})")
+        lines.append(f"| {g.name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_summary(c: Campaign, rows: list[dict], out: Path, n_stale: int = 0) -> dict:
     s = summarize(c, rows, n_stale)
     (out / "summary.json").write_text(json.dumps(s, indent=2))
     (out / "summary.md").write_text(markdown(s))
+    env = envelope_markdown(c, rows)
+    if env:
+        (out / "envelope.md").write_text(env)
     return s
 
 

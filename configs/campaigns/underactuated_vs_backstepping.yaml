@@ -1,6 +1,6 @@
 # Issue 9, campaign (a): the underactuated PCH controller (thesis form) against backstepping on
 # the chapter-5 spiral, over the current-bias strength x the true vehicle's added-mass scale,
-# 3 seeds each (the seed drives the Gauss-Markov current). 4 groups x 5 x 3 x 3 seeds = 180 runs.
+# 3 seeds each (the seed drives the Gauss-Markov current). 4 groups x 7 x 3 x 3 seeds = 252 runs.
 #
 # Duration 400 s instead of the scenarios' 800 s, so that the whole campaign takes ~10 min on
 # 2 cores (~4-8 s per run on one worker): the reference ramps up over 0-60 s and down over
@@ -33,7 +33,7 @@ groups:
 axes:
   - name: current_scale            # x the base file's B (bias noise) and b_max (bias bound)
     scale: [current.gauss_markov.B, current.gauss_markov.b_max]
-    values: [0.5, 1.0, 1.5, 2.0, 2.5]
+    values: [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0]
   - name: added_mass_scale         # the true vehicle's added mass vs the autopilot's model
     set: true_vehicle.added_mass_scale
     values: [0.8, 1.0, 1.25]
