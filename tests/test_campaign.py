@@ -337,3 +337,21 @@ def test_auv_campaign_subcommand_config_error_exit_2_and_dry_run_writes_nothing(
     assert auv(["campaign", str(good), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
     assert "= 8 runs; 0 already in" in " ".join(capsys.readouterr().out.split())
     assert not (tmp_path / "o").exists()
+
+
+def test_a_group_whose_own_scenario_does_not_load_is_one_error_before_any_run(tmp_path, capsys):
+    """A typo in a group's fixed overrides is reported once, as a one-line config error with
+    exit code 2, not as a failure row for every run of the group."""
+    from batch.campaign.cli import main
+    camp = write(tmp_path, f"""
+        name: typo
+        groups:
+          - name: a
+            scenario: {SCEN / "ch5_spiral.yaml"}
+            overrides: {{controller: {{form: bonded}}}}
+        """)
+    assert main([str(camp), "--out", str(tmp_path / "out"), "--serial"]) == 2
+    err = capsys.readouterr().out.strip()
+    assert len(err.splitlines()) == 1
+    assert "groups[0] (a).overrides" in err and "controller.form" in err and "'bounded'" in err
+    assert not (tmp_path / "out" / "runs.csv").exists()

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                            TimeRemainingColumn)
 
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         c = load_campaign(args.campaign)
         specs = expand(c)
     except ConfigError as exc:
-        con.print(f"[red]config error:[/red] {exc}", highlight=False)
+        con.print(f"[red]config error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 2
     from .engine import RunTable, dask_client, pending_runs, run_dask, run_serial
     from .report import plot_envelope, plot_failure_map, rich_table, write_summary
