@@ -325,12 +325,15 @@ def test_random_frames_on_every_can_id_are_counted_and_the_run_completes(tmp_pat
 # 5. The launcher cleans up ----------------------------------------------------------------
 def test_launcher_leaves_no_child_after_success_and_after_a_child_failure(tmp_path):
     me = psutil.Process()
+    # children this test process had before (e.g. multiprocessing's resource tracker, which an
+    # earlier test's Dask cluster starts and which lives as long as this process) are not ours
+    before = {p.pid for p in me.children(recursive=True)}
     seen: set[int] = set()
     stop = threading.Event()
 
     def watch():
         while not stop.is_set():
-            seen.update(p.pid for p in me.children(recursive=True))
+            seen.update(p.pid for p in me.children(recursive=True) if p.pid not in before)
             time.sleep(0.05)
 
     w = threading.Thread(target=watch)
