@@ -143,3 +143,33 @@ def test_ground_station_parameters_reach_the_law_and_the_observer_at_the_next_ti
         assert np.allclose(np.diag(ap.ctrl.inner.Q_hat), [8.0] * 3 + [50.0] * 3)
         assert ap.observer.k.gate_chi2 == pytest.approx(20.0)
         assert not mav.params.set("FUSE_GATE", 1e6)                     # out of range: refused
+
+
+def test_ground_station_stiffness_reaches_the_bounded_law_too():
+    """UPCH_Q_POS / UPCH_Q_ANG change the bounded form's q (its small-error law) while the
+    bounds on the forces stay those of the thrusters."""
+    import numpy as np
+
+    from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
+    from autopilot.core import MemoryLog
+    from autopilot.factory import build_autopilot, launch_pose
+    from autopilot.mavlink.bridge import MavlinkBridge
+    from autopilot.mavlink.vehicle import MavlinkConfig, MavlinkVehicle
+    from batch.scenario import load_scenario
+    from tests.conftest import ROOT
+    from vehicle.mission import Origin
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml",
+                       {"controller": {"form": "bounded"}})
+    ap = build_autopilot(sc, MemoryLog())
+    law = ap.ctrl.inner
+    assert isinstance(law, BoundedUnderactuatedPCH)
+    bound_yaw = law.k.q_ang * law.k_ang[2]                        # N m, the heading gradient's bound
+    with MavlinkVehicle(MavlinkConfig(Origin(41.0, -8.0), url="udpin:127.0.0.1:0"),
+                        MavlinkBridge.params()) as mav:
+        br = MavlinkBridge(ap, mav, Origin(41.0, -8.0), launch_pose(sc)[0][:3])
+        assert mav.params.set("UPCH_Q_ANG", 80.0)
+        br.before_step(0.0)
+    assert law.k.q_ang == 80.0 and law.k.q_pos == 5.0
+    assert law.k.q_ang * law.k_ang[2] == pytest.approx(bound_yaw)  # same force bound
+    g = law.grad_V(np.array([0, 0, 0, 0, 0, 1e-3]))
+    assert g[5] == pytest.approx(80.0 * 1e-3, rel=1e-4)            # the new small-error stiffness

@@ -18,7 +18,7 @@ The actuated set is configurable: ("surge", "heave", "pitch", "yaw") for MARES' 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -74,6 +74,11 @@ class UnderactuatedPCH:
         tau = tau_full * self._mask                                      # G1-perp rows dropped
         H_s = 0.5 * float(nu @ m.M @ nu) + 0.5 * float(eta_t @ self.Q_hat @ eta_t)
         return ControlOutput(tau=tau, H_s=H_s, eta_d=eta_d)
+
+    def set_stiffness(self, q_pos: float, q_ang: float) -> None:
+        """New q_pos, q_ang of eq 5.13 from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG)."""
+        self.k = replace(self.k, q_pos=float(q_pos), q_ang=float(q_ang))
+        self.Q_hat = np.diag([self.k.q_pos] * 3 + [self.k.q_ang] * 3)
 
     def applied(self, tau: np.ndarray) -> None:
         """The law keeps no memory of the applied force."""

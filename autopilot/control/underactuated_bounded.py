@@ -42,7 +42,7 @@ tested (tests/test_robustness.py) on the chapter 5/6 scenarios and the two runs 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -108,12 +108,22 @@ class BoundedUnderactuatedPCH:
         self.Y_vv = abs(float(model.params.D_derivs[1, 1]))  # kg/m, sway drag
         self.r_ok = shaping.r_max
         self.X_uu = abs(float(model.params.D_derivs[0, 0]))     # kg/m, surge drag
-        q_p, q_a = gains.q_pos, gains.q_ang
-        self.k_ang = np.array([np.inf, shaping.alpha * self.authority[4] / q_a,
-                               shaping.alpha * self.authority[5] / q_a])
-        self.k_z = shaping.heave_share * self.authority[2] / q_p
-        self.k_h = shaping.surge_share * self.authority[0] / q_p
+        self._set_bounds()
         self.u_ok = shaping.u_max
+
+    def _set_bounds(self) -> None:
+        """The potential's bounds k (gradient bound = q k) from the thruster authority."""
+        s, q_p, q_a = self.s, self.k.q_pos, self.k.q_ang
+        self.k_ang = np.array([np.inf, s.alpha * self.authority[4] / q_a,
+                               s.alpha * self.authority[5] / q_a])
+        self.k_z = s.heave_share * self.authority[2] / q_p
+        self.k_h = s.surge_share * self.authority[0] / q_p
+
+    def set_stiffness(self, q_pos: float, q_ang: float) -> None:
+        """New q_pos, q_ang from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG); the bounds
+        on the gradients (forces) stay those of the thrusters."""
+        self.k = replace(self.k, q_pos=float(q_pos), q_ang=float(q_ang))
+        self._set_bounds()
 
     def _speed_cap(self, v: float) -> float:
         """u_ok = beta N_max / ((m_v - m_u) |v|), clipped to [u_min, u_max]."""

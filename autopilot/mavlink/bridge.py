@@ -100,9 +100,9 @@ class MavlinkBridge:
     def _apply_params(self) -> None:
         ch = self.mav.params.take_changes()
         inner = getattr(self.ap.ctrl, "inner", None)
-        if inner is not None and hasattr(inner, "Q_hat") and ("UPCH_Q_POS" in ch or "UPCH_Q_ANG" in ch):
-            qp, qa = self.mav.params["UPCH_Q_POS"], self.mav.params["UPCH_Q_ANG"]
-            inner.Q_hat = np.diag([qp] * 3 + [qa] * 3)             # eq 5.13, from the next tick
+        if hasattr(inner, "set_stiffness") and ("UPCH_Q_POS" in ch or "UPCH_Q_ANG" in ch):
+            # eq 5.13 (either form of the underactuated law), from the next tick
+            inner.set_stiffness(self.mav.params["UPCH_Q_POS"], self.mav.params["UPCH_Q_ANG"])
         obs = self.ap.observer
         if isinstance(obs, FusedObserver) and ("FUSE_GATE" in ch or "FUSE_DRIFT" in ch):
             obs.k = replace(obs.k, gate_chi2=self.mav.params["FUSE_GATE"],
