@@ -59,6 +59,18 @@ def no_stack_processes(pids: list[int]) -> bool:
 
 
 # 1. Lockstep: the same computation as the in-process run --------------------------------
+def test_lockstep_with_the_bounded_law_is_bit_identical_to_the_batch_run(tmp_path):
+    """The bounded form keeps state in guidance (path clock, LOS angle filter): the process
+    runs it as batch does, to the bit."""
+    over = {**SHORT, "controller": {"form": "bounded"}}
+    run_stack(tmp_path, over=over)
+    _, al, _, _ = logs(tmp_path)
+    _, res = batch(over)
+    assert np.array_equal(al["u_cmd"], res.log["u_cmd"])
+    assert np.array_equal(al["path_slip"], res.log["path_slip"])
+    assert np.array_equal(al["eta_d"], res.log["eta_d"])            # the filtered LOS angles
+
+
 def test_lockstep_over_zenoh_is_bit_identical_to_the_batch_run(tmp_path):
     run_stack(tmp_path)
     pl, al, ps, ast = logs(tmp_path)
