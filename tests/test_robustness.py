@@ -199,3 +199,24 @@ def test_heading_filter_smooths_steps_and_crosses_pi():
     assert np.allclose(HeadingFilter(0.0)(5.0, np.array([0.1, 2.0])), [0.1, 2.0])
     with pytest.raises(ValueError):
         HeadingFilter(-1.0)
+
+
+def test_turn_rate_governor_damps_turns_whose_sideslip_breaks_the_munk_budget(model):
+    """r_ok = (beta N_max / ((m_v - m_u) u))^2 Y_vv / (m_u u): at 1 m/s MARES may turn at
+    about 0.13 rad/s; above it the governor adds d_rate (r - r_ok) of yaw damping."""
+    s = BoundedShaping(beta=0.8, d_rate=60.0)
+    law = BoundedUnderactuatedPCH(model, GAINS, s)
+    M = model.M
+    v_ok = 0.8 * 10.01 / (abs(M[1, 1] - M[0, 0]) * 1.0)
+    r_ok = v_ok ** 2 * 116.0 / (M[0, 0] * 1.0)
+    assert 0.10 < r_ok < 0.16
+    eta = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
+    N = {}
+    for r in (r_ok - 0.02, r_ok + 0.1):
+        out = law.step(0.0, eta, np.array([1.0, 0, 0, 0, 0, r]), _ref(eta), 0.02)
+        assert out.extra["r_ok"] == pytest.approx(r_ok, rel=1e-6)
+        N[r] = out.tau[5]
+    assert N[r_ok - 0.02] == pytest.approx(-30.0 * (r_ok - 0.02))          # D_a only
+    assert N[r_ok + 0.1] == pytest.approx(-30.0 * (r_ok + 0.1) - 60.0 * 0.1)
+    slow = law.step(0.0, eta, np.array([0.5, 0, 0, 0, 0, 0.3]), _ref(eta), 0.02)
+    assert slow.extra["r_ok"] > 0.3                                        # slower: may turn harder
