@@ -7,7 +7,7 @@ see benchmarks/study_robustness.py): MARES turns with two tail thrusters 0.22 m 
 largest yaw moment is N_max = 0.11 m x 91 N = 10 N m. The Munk moment of the added masses,
 the yaw row of C(nu) nu (eq 2.11), is (m_v - m_u) u v = 41 kg x u v: at 1 m/s with a sway of
 0.25 m/s (a lateral current force of 7 N gives that much) it exceeds N_max and is
-destabilising. The thesis law (eq 5.15) then asks for up to 60 N m of yaw; the allocator
+destabilising. The thesis law (eq 5.15) then asks for up to q_ang pi = 150 N m of yaw; the allocator
 clips it, the yaw loop becomes a bang-bang limit cycle (r = +-1 rad/s), the pitch loop
 follows, and the C(nu) nu coupling of those rates pumps the unactuated, undamped roll
 (restoring moment <= 1.4 N m) until the vehicle capsizes.
@@ -37,8 +37,10 @@ thesis law near the reference):
   self-reinforcing (sideslip -> Munk moment -> more turn) and ends in a spin: observed on the
   ch6 circle's approach before this governor. (Both governors are damping, which is passive:
   they only remove energy.)
-Within the bounds it is the thesis law. It is not a proof of stability: the criteria are
-tested (tests/test_robustness.py) on the chapter 5/6 scenarios and the two runs above.
+Within the bounds it is the thesis law. The guidance of this form adds a path clock and a LOS
+angle filter (autopilot/guidance/guidance.py: Pacing, HeadingFilter). It is not a proof of
+stability: the criteria are measured on every chapter 5/6 scenario and the two runs above
+(benchmarks/study_robustness.py) and tested on the two runs (tests/test_robustness.py).
 """
 from __future__ import annotations
 
@@ -107,7 +109,6 @@ class BoundedUnderactuatedPCH:
         self.m_u = float(M[0, 0])                            # kg, surge mass (turn sideslip)
         self.Y_vv = abs(float(model.params.D_derivs[1, 1]))  # kg/m, sway drag
         self.r_ok = shaping.r_max
-        self.X_uu = abs(float(model.params.D_derivs[0, 0]))     # kg/m, surge drag
         self._set_bounds()
         self.u_ok = shaping.u_max
 
