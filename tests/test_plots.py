@@ -18,7 +18,6 @@ def _synthetic():
     """Truth on a 0.005 s grid, ticks every 0.02 s, an estimate with a known error; yaw crosses
     +-pi (truth just below pi, estimate just above, i.e. wrapped to about -pi)."""
     t = np.arange(0.0, 2.0 + 1e-9, 0.005)
-    n = len(t)
     pos = np.column_stack([t, 2 * t, 5 + 0 * t])
     eul = np.column_stack([0 * t, 0 * t, np.pi - 0.01 + 0 * t])
     nu = np.column_stack([1 + 0 * t, 0 * t, 0 * t, 0 * t, 0 * t, 0 * t])
