@@ -29,7 +29,7 @@ from ground.missions import is_equal, read_plan, read_qgc_wpl, strip_home
 from ground.station import GroundStation, quantize
 from tests.test_autopilot_mavlink import free_udp_port
 from tests.test_hil import Stack
-from tests.test_mavlink_vehicle import Gcs, count_for
+from tests.test_mavlink_vehicle import Gcs, count_for, malformed_mavlink
 
 MISSIONS = Path(__file__).resolve().parents[1] / "configs" / "missions"
 ORIGIN_ARG = "41.185,-8.705,0"          # harbour_box's home: its items are near the vehicle
@@ -319,19 +319,7 @@ def test_random_bytes_and_malformed_mavlink_do_not_stop_the_vehicle(sub, g):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         for i in range(400):
-            kind = i % 5
-            if kind == 0:
-                data = rnd.randbytes(rnd.randint(1, 300))
-            elif kind == 1:
-                data = b"\xfd" + rnd.randbytes(rnd.randint(0, 60))       # v2 magic + junk
-            elif kind == 2:
-                data = ok[: rnd.randint(1, len(ok) - 1)]                  # truncated ARM
-            elif kind == 3:
-                b = bytearray(ok)
-                b[rnd.randrange(1, len(b))] ^= 1 << rnd.randrange(8)       # one bit flipped
-                data = bytes(b)
-            else:
-                data = b"\xfe" + rnd.randbytes(rnd.randint(5, 40))       # v1 magic + junk
+            data = malformed_mavlink(rnd, ok, i, lambda r: 1 << r.randrange(8))   # one bit flipped
             s.sendto(data, ("127.0.0.1", sub.port))
             if i % 50 == 49:
                 time.sleep(0.02)

@@ -687,26 +687,32 @@ def test_signing_refuses_unsigned_and_accepts_signed(make, tmp_path):
 
 
 # ---- 8. robustness --------------------------------------------------------------------------
+def malformed_mavlink(rnd: random.Random, ok: bytes, i: int, mask) -> bytes:
+    """The i-th datagram of a fuzz run, cycling through five kinds: random bytes, v2 magic +
+    junk, a truncated copy of ``ok``, ``ok`` with one byte XORed by ``mask(rnd)`` (bad CRC or
+    header), v1 magic + junk."""
+    kind = i % 5
+    if kind == 0:
+        return rnd.randbytes(rnd.randint(1, 300))
+    if kind == 1:
+        return b"\xfd" + rnd.randbytes(rnd.randint(0, 60))
+    if kind == 2:
+        return ok[: rnd.randint(1, len(ok) - 1)]
+    if kind == 3:
+        b = bytearray(ok)
+        k = rnd.randrange(1, len(b))
+        b[k] ^= mask(rnd)
+        return bytes(b)
+    return b"\xfe" + rnd.randbytes(rnd.randint(5, 40))
+
+
 def test_random_bytes_and_malformed_mavlink(make):
     v, fake, g, runner = make()
     rnd = random.Random(7)
     ok = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
                                           0, 0, 0, 0).pack(mav.MAVLink(None, 255, 190))
     for i in range(400):
-        kind = i % 5
-        if kind == 0:
-            data = rnd.randbytes(rnd.randint(1, 300))
-        elif kind == 1:
-            data = b"\xfd" + rnd.randbytes(rnd.randint(0, 60))          # v2 magic + junk
-        elif kind == 2:
-            data = ok[: rnd.randint(1, len(ok) - 1)]                       # truncated
-        elif kind == 3:
-            b = bytearray(ok)
-            b[rnd.randrange(1, len(b))] ^= 0xFF                            # bad CRC / header
-            data = bytes(b)
-        else:
-            data = b"\xfe" + rnd.randbytes(rnd.randint(5, 40))          # v1 magic + junk
-        g.c.port.sendto(data, ("127.0.0.1", v.port))
+        g.c.port.sendto(malformed_mavlink(rnd, ok, i, lambda r: 0xFF), ("127.0.0.1", v.port))
     time.sleep(0.3)
     assert runner.error is None and runner.thread.is_alive()
     assert v.stats()["bad_data"] > 100
