@@ -11,7 +11,7 @@ import numpy as np
 from autopilot.allocation import PriorityAllocator, PseudoInverse
 from autopilot.control.factory import build_controller
 from autopilot.core import Actuation, Autopilot, LogSink
-from autopilot.guidance.factory import build_guidance, build_reference
+from autopilot.guidance.factory import build_guidance, build_reference, guidance_spec
 from autopilot.observers.factory import build_observer
 from vehicle.config import ConfigError
 from vehicle.model import VehicleModel
@@ -43,7 +43,7 @@ def build_autopilot(sc: "Scenario", log: LogSink) -> Autopilot:
     nominal = VehicleModel(sc.nominal)
     traj = build_reference(sc.reference, sc.duration)
     ctrl = build_controller(sc.controller, nominal)
-    guidance = build_guidance(sc.controller, traj)
+    guidance = build_guidance(guidance_spec(sc.controller), traj)
     thr = nominal.params.thrusters
     ideal = sc.actuator == "ideal"
     if ctrl.actuated is not None:

@@ -73,3 +73,126 @@ def test_mission_guidance_rejects_bad_input():
         MissionGuidance([], np.zeros(3), LineOfSight())
     with pytest.raises(ValueError, match="r_in < r_out"):
         HoldGuidance(np.zeros(3), 3.0, 2.0)
+
+
+# ------------------------------------------------------------------ one guidance path, afloat
+
+from autopilot.guidance.factory import GuidanceSpec, PacingSpec            # noqa: E402
+from autopilot.mavlink.bridge import legs_from_items                      # noqa: E402
+from vehicle import mission as mi                                         # noqa: E402
+from vehicle.geo import ned_to_geodetic                                   # noqa: E402
+from vehicle.mission import MissionItem, Origin                           # noqa: E402
+
+BOUNDED = GuidanceSpec(los=True, pacing=PacingSpec())
+
+
+def _mission(legs, start, spec: GuidanceSpec | None):
+    los = LineOfSight(3.0, 0.5)
+    if spec is None:
+        return MissionGuidance(legs, np.array(start, float), los)
+    return MissionGuidance(legs, np.array(start, float), los, pacing=spec.clock(),
+                           heading_filter=spec.heading_filter())
+
+
+def _eta(p, psi=0.0):
+    return np.array([*p, 0.0, 0.0, psi])
+
+
+@pytest.mark.parametrize("spec,lead", [(None, 6.0), (BOUNDED, 4.0)], ids=["thesis", "bounded"])
+def test_mission_carrot_follows_the_path_clock(spec, lead):
+    """A vehicle making 0.5 m/s on a 1 m/s leg: the carrot runs to its 6 m leash without the
+    path clock; with it (the bounded law's), it settles where rho x 1 m/s = 0.5 m/s, i.e.
+    1 - (lag - d0) / d1 = 0.5 -> lag = 4 m."""
+    g = _mission([Leg(np.array([200.0, 0.0, 5.0]), 1.0, seq=1)], (0.0, 0.0, 5.0), spec)
+    for k in range(1, 2001):                       # 40 s at 50 Hz
+        t = k * 0.02
+        ref, _ = g(t, _eta((0.5 * t, 0.0, 5.0)))
+    assert ref.eta[0] - 0.5 * t == pytest.approx(lead, abs=0.05)
+
+
+@pytest.mark.parametrize("spec", [None, BOUNDED], ids=["thesis", "bounded"])
+def test_mission_los_angles_pass_through_the_filter(spec):
+    """A 1 m step of the position estimate across the leg (a beacon fix) steps psi_d at once
+    without the filter; with the bounded law's 1 s filter psi_d moves 1 - e^-0.2 of the way
+    in 0.2 s."""
+    g = _mission([Leg(np.array([200.0, 0.0, 5.0]), 1.0, seq=1)], (0.0, 0.0, 5.0), spec)
+    for k in range(1, 501):
+        g(k * 0.02, _eta((0.02 * k, 0.0, 5.0)))
+    _, d0 = g(10.02, _eta((10.02, 0.0, 5.0)))
+    psi = []
+    for k in range(1, 11):                         # the fix: 1 m to starboard
+        _, d = g(10.02 + 0.02 * k, _eta((10.02 + 0.02 * k, 1.0, 5.0)))
+        psi.append(d.eta[5])
+    g2 = _mission([Leg(np.array([200.0, 0.0, 5.0]), 1.0, seq=1)], (0.0, 0.0, 5.0), None)
+    for k in range(1, 501):
+        g2(k * 0.02, _eta((0.02 * k, 0.0, 5.0)))
+    g2(10.02, _eta((10.02, 0.0, 5.0)))
+    _, target = g2(10.22, _eta((10.22, 1.0, 5.0)))
+    step = target.eta[5] - d0.eta[5]
+    assert step < -0.1                             # the fix turns the aim to port
+    moved = (psi[-1] - d0.eta[5]) / step
+    if spec is None:
+        assert moved == pytest.approx(1.0, abs=0.02)
+    else:
+        assert moved == pytest.approx(1 - np.exp(-0.2), abs=0.05)
+
+
+def test_a_dive_from_the_surface_keeps_the_heading():
+    """The first leg from afloat at home straight down to 5 m is flown as station keeping at
+    its end: the desired heading stays frozen while the estimate wanders by 0.3 m (LOS aimed at
+    a point below would swing it by up to 180 deg)."""
+    g = _mission([Leg(np.array([0.0, 0.0, 5.0]), 1.0, seq=1),
+                  Leg(np.array([50.0, 0.0, 5.0]), 1.0, seq=2)], (0.0, 0.0, 0.0), BOUNDED)
+    rng = np.random.default_rng(3)
+    psis, depths = [], []
+    for k in range(1, 401):                       # 8 s, down to 4 m
+        z = min(5.0, 0.01 * k)
+        xy = rng.uniform(-0.3, 0.3, 2)
+        _, d = g(0.02 * k, _eta((xy[0], xy[1], z), psi=0.4))
+        if g.reached_seq >= 1:                     # on to the next leg
+            break
+        psis.append(d.eta[5])
+        depths.append(d.eta[2])
+    assert len(psis) > 100 and np.ptp(psis) == 0.0 and psis[0] == pytest.approx(0.4)
+    assert np.all(np.array(depths) == 5.0)
+    assert g.reached_seq == 1                      # within 2 m of (0, 0, 5)
+
+
+def _items(origin, pts, rtl):
+    items = []
+    for n, e, d in pts:
+        lat, lon, alt = ned_to_geodetic(n, e, d, origin)
+        items.append(MissionItem(len(items), mi.NAV_WAYPOINT, frame=mi.FRAME_GLOBAL_RELATIVE_ALT,
+                                 lat=float(lat), lon=float(lon), alt=float(alt)))
+    if rtl:
+        items.append(MissionItem(len(items), mi.NAV_RETURN_TO_LAUNCH, frame=2))
+    return items
+
+
+@pytest.mark.parametrize("rtl", [True, False], ids=["RTL", "no RTL"])
+def test_missions_end_over_the_launch_point_at_the_surface(rtl):
+    """RTL and the end of a mission without it: a surface leg to over the launch point at the
+    last depth; reached, the vehicle is told to rise; at the surface it holds there. Without
+    RTL the implicit leg reports no item of its own."""
+    origin = Origin(41.185, -8.705, 0.0)
+    launch = np.array([1.0, -1.0, 0.3])
+    legs = legs_from_items(_items(origin, [(30.0, 0.0, 5.0), (30.0, 20.0, 8.0)], rtl), origin, 1.0, launch)
+    assert len(legs) == 3 and legs[-1].surface and not any(lg.surface for lg in legs[:-1])
+    np.testing.assert_allclose(legs[-1].target, [1.0, -1.0, 8.0], atol=1e-6)
+    assert legs[-1].seq == (2 if rtl else 1)
+    g = _mission(legs[-1:], (30.0, 20.0, 8.0), BOUNDED)
+    p = np.array([30.0, 20.0, 8.0])
+    t, zs = 0.0, []
+    for _ in range(20000):                          # a kinematic vehicle going where it is told
+        t += 0.02
+        ref, d = g(t, _eta(p))
+        zs.append(d.eta[2])
+        step = d.eta[:3] - p
+        p = p + step * min(1.0, 0.02 / max(np.linalg.norm(step), 1e-9))
+        if g.complete:
+            break
+    assert g.complete and g.reached_seq == legs[-1].seq
+    assert np.linalg.norm(p[:2] - launch[:2]) <= 2.0 and p[2] <= 0.5
+    assert zs[0] == pytest.approx(8.0) and zs[-1] == 0.0
+    _, d = g(t + 1.0, _eta(p))
+    assert d.eta[2] == 0.0                          # holds at the surface

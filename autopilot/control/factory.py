@@ -7,7 +7,7 @@ underactuated_pch (did you mean 'q_ang'?)``).
 from __future__ import annotations
 
 
-from autopilot.guidance.factory import LOS_KEYS
+from autopilot.guidance.factory import FORM_DEFAULT, LOS_KEYS
 from vehicle.config import ConfigError, Section
 from vehicle.model import VehicleModel
 
@@ -53,7 +53,7 @@ def build_controller(sec: Section, model: VehicleModel) -> SafeController:
             gains = UnderactuatedGains(
                 q_pos=sec.number("q_pos", positive=True), q_ang=sec.number("q_ang", positive=True),
                 D_a=sec.vector("D_a", 6), actuated=tuple(act))
-            form = sec.string("form", default="thesis", choices=UNDERACTUATED_FORMS)
+            form = sec.string("form", default=FORM_DEFAULT, choices=UNDERACTUATED_FORMS)
             if form == "bounded":
                 b = sec.section("bounded", default={}).check_keys(BOUNDED_KEYS)
                 d = BoundedShaping()

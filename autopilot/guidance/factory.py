@@ -5,6 +5,8 @@ trajectory of a scripted mission takes the same keys, ground/missions/scripted.p
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from vehicle.config import Section
@@ -53,21 +55,64 @@ def build_reference(sec: Section, duration: float):
 
 
 PACING_KEYS = ("d0", "d1", "rho_min", "rho_max", "heading_T")   # controller.pacing, the bounded law's path clock
+FORM_DEFAULT = "bounded"        # the underactuated law's form when a scenario names none
 
 
-def build_guidance(controller: Section, trajectory: Trajectory) -> Guidance:
-    """LOS attitude for the underactuated laws of chapter 5 (its guard parameters live in the
-    controller section: ``los_look_ahead``, ``los_min_distance``); the trajectory otherwise."""
+@dataclass(frozen=True)
+class PacingSpec:
+    """The bounded law's path clock and LOS angle filter (``controller.pacing``)."""
+    d0: float = 2.0              # m, lag the clock tolerates at full rate
+    d1: float = 4.0              # m, lag over which the rate falls to rho_min
+    rho_min: float = 0.1
+    rho_max: float = 1.2         # catch-up rate (time-parametrised paths only)
+    heading_T: float = 1.0       # s, low-pass of (theta_d, psi_d)
+
+
+@dataclass(frozen=True)
+class GuidanceSpec:
+    """How the guidance stage is built, parsed once from the controller section; the
+    trajectory and every mission the vehicle is given later are flown with the same spec
+    (``build_guidance`` and ``autopilot.guidance.mission.MissionGuidance``)."""
+    los: bool                    # LOS attitude (underactuated laws) or the trajectory's pose
+    look_ahead: float = 3.0      # m
+    min_distance: float = 0.5    # m
+    pacing: PacingSpec | None = None
+
+    def line_of_sight(self, look_ahead: float | None = None) -> LineOfSight:
+        return LineOfSight(self.look_ahead if look_ahead is None else look_ahead, self.min_distance)
+
+    def clock(self) -> Pacing | None:
+        p = self.pacing
+        return None if p is None else Pacing(p.d0, p.d1, p.rho_min, p.rho_max)
+
+    def heading_filter(self) -> HeadingFilter | None:
+        return None if self.pacing is None else HeadingFilter(self.pacing.heading_T)
+
+
+def guidance_spec(controller: Section) -> GuidanceSpec:
+    """The guidance of a controller section: LOS for the underactuated laws of chapter 5
+    (guard parameters ``los_look_ahead``, ``los_min_distance``), with the path clock and the
+    LOS filter for the bounded form (its ``pacing:`` sub-section)."""
     if controller.string("type") != "underactuated_pch":
-        return TrajectoryGuidance(trajectory)
-    los = LineOfSight(controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
-                      controller.number("los_min_distance", "m", default=0.5, positive=True))
-    pacing = heading = None
-    if controller.string("form", default="thesis") == "bounded":   # the bounded law's path clock
+        return GuidanceSpec(los=False)
+    pacing = None
+    if controller.string("form", default=FORM_DEFAULT) == "bounded":
         pc = controller.section("pacing", default={}).check_keys(PACING_KEYS)
-        pacing = Pacing(pc.number("d0", "m", default=2.0, nonneg=True),
-                        pc.number("d1", "m", default=4.0, positive=True),
-                        pc.number("rho_min", default=0.1, positive=True, hi=1.0),
-                        pc.number("rho_max", default=1.2, lo=1.0))
-        heading = HeadingFilter(pc.number("heading_T", "s", default=1.0, nonneg=True))
-    return LOSGuidance(trajectory, los, pacing, heading)
+        d = PacingSpec()
+        pacing = PacingSpec(pc.number("d0", "m", default=d.d0, nonneg=True),
+                            pc.number("d1", "m", default=d.d1, positive=True),
+                            pc.number("rho_min", default=d.rho_min, positive=True, hi=1.0),
+                            pc.number("rho_max", default=d.rho_max, lo=1.0),
+                            pc.number("heading_T", "s", default=d.heading_T, nonneg=True))
+    return GuidanceSpec(True, controller.number("los_look_ahead", "m", default=3.0, nonneg=True),
+                        controller.number("los_min_distance", "m", default=0.5, positive=True),
+                        pacing)
+
+
+def build_guidance(spec: GuidanceSpec, trajectory: Trajectory) -> Guidance:
+    """LOS attitude (with the path clock and filter of the bounded form) or the trajectory."""
+    if not spec.los:
+        return TrajectoryGuidance(trajectory)
+    g = LOSGuidance(trajectory, spec.line_of_sight(), spec.clock(), spec.heading_filter())
+    g.spec = spec
+    return g

@@ -69,8 +69,14 @@ class Pacing:
         v = ref.eta_dot[:3]
         sp = float(np.linalg.norm(v))
         lag = float((ref.eta[:3] - p[:3]) @ v) / sp if sp > 1e-6 else 0.0
-        self.rho = min(self.rho_max, max(self.rho_min, 1.0 - (lag - self.d0) / self.d1))
+        self.rho = self.rate(lag)
         return ref
+
+    def rate(self, lag: float, rho_max: float | None = None) -> float:
+        """rho = clip(1 - (lag - d0) / d1, rho_min, rho_max) for a vehicle ``lag`` m behind its
+        reference (a mission's carrot advances at rho x the leg speed, with rho_max = 1)."""
+        hi = self.rho_max if rho_max is None else rho_max
+        return min(hi, max(self.rho_min, 1.0 - (lag - self.d0) / self.d1))
 
     @property
     def slip(self) -> float:
@@ -107,6 +113,7 @@ class HeadingFilter:
 class LOSGuidance:
     def __init__(self, trajectory: Trajectory, los: LineOfSight, pacing: Pacing | None = None,
                  heading_filter: HeadingFilter | None = None) -> None:
+        self.spec = None          # the GuidanceSpec it was built from (missions reuse it)
         self.trajectory = trajectory
         self.los = los
         self.pacing = pacing

@@ -11,6 +11,18 @@ passed the plane through the waypoint normal to the leg (so a vehicle that misse
 circle by a little does not turn back); a loiter item must be reached within the radius and
 then holds there for its time. After the last item the guidance holds station.
 
+The carrot and the attitude use the trajectory's guidance spec (``factory.GuidanceSpec``):
+with the bounded law, the carrot advances at rho x the leg speed, rho from the same path
+clock as a time-parametrised path (``Pacing.rate``, capped at 1: a mission has no schedule
+to make up), and the LOS angles pass through the same filter.
+
+A leg whose horizontal length is under ``r_vertical`` (a dive from the surface to the first
+item, an ascent) is flown as station keeping at its end point (``HoldGuidance``): LOS along
+a near-vertical leg would aim at a point almost straight below and swing the heading.
+A ``surface`` leg (return to launch, and the end of a mission without one) goes to its
+point at depth, then rises to the surface there, and holds at the surface; it is reached
+when the vehicle is within ``surface_depth`` of the surface.
+
 ``HoldGuidance`` keeps station at a point without the LOS flip: an underactuated vehicle
 cannot hold a point with LOS aimed at it (the desired yaw swings by 180 deg as it passes).
 Outside ``r_out`` it turns towards the point (LOS); inside ``r_in`` it freezes the desired
@@ -24,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .guidance import HeadingFilter, Pacing
 from .los import LineOfSight
 from .trajectories import Reference
 
@@ -36,6 +49,7 @@ class Leg:
     speed: float             # m/s along the leg
     loiter_s: float = 0.0    # s to hold at the target once reached
     seq: int = 0             # mission item this leg comes from
+    surface: bool = False    # rise to the surface at the target, then hold there
 
 
 class HoldGuidance:
@@ -68,11 +82,19 @@ class HoldGuidance:
 class MissionGuidance:
     def __init__(self, legs: list[Leg], start: np.ndarray, los: LineOfSight,
                  accept_radius: float = 2.0, lead_max: float = 6.0,
-                 max_pitch: float = math.radians(30.0)) -> None:
+                 max_pitch: float = math.radians(30.0), pacing: Pacing | None = None,
+                 heading_filter: HeadingFilter | None = None, r_vertical: float = 5.0,
+                 surface_depth: float = 0.5) -> None:
         if not legs:
             raise ValueError("a mission needs at least one leg")
         self.legs = legs
         self.los = los
+        self._pace = pacing
+        self.heading_filter = heading_filter
+        self.r_vertical = float(r_vertical)
+        self.surface_depth = float(surface_depth)
+        self._surfacing: HoldGuidance | None = None
+        self._vhold: tuple[int, HoldGuidance] | None = None
         self.look_ahead = los.look_ahead
         self._aim = LineOfSight(0.0, los.min_distance, min(los.max_pitch, max_pitch))   # eq 5.1-5.2
         self.accept_radius = float(accept_radius)
@@ -117,28 +139,46 @@ class MissionGuidance:
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         along = float(d @ (eta[:3] - self._p0))                      # vehicle's projection
-        # the carrot moves at the leg speed, never behind the vehicle's projection (LOS would
-        # turn it round) and never more than lead_max ahead of it
-        self._s = min(max(self._s + leg.speed * dt, along), max(along, 0.0) + self.lead_max, L)
+        # the carrot moves at the leg speed (x the path clock's rate), never behind the
+        # vehicle's projection (LOS would turn it round), never more than lead_max ahead of it
+        rho = 1.0 if self._pace is None else self._pace.rate(self._s - along, 1.0)
+        self._s = min(max(self._s + rho * leg.speed * dt, along), max(along, 0.0) + self.lead_max, L)
+        if self._surfacing is not None:                              # rising at the target
+            if eta[2] > self.surface_depth:
+                return
+            self._surfacing = None
+            self._next(leg, surfaced=True)
+            return
         at_end = self._s >= L - 1e-9
         near = np.linalg.norm(eta[:3] - leg.target) <= self.accept_radius
-        passed = along >= L and self._loiter is None and leg.loiter_s <= 0
+        passed = along >= L and self._loiter is None and leg.loiter_s <= 0 and not self._vertical(leg)
         if not (at_end and (near or passed)):       # passed: beyond the plane through the
             return                                   # waypoint normal to the leg (no loop back)
+        if leg.surface:
+            self._surfacing = HoldGuidance(np.array([leg.target[0], leg.target[1], 0.0]))
+            return
         if leg.loiter_s > 0:
             if self._loiter_until is None:
                 self._loiter_until = t + leg.loiter_s
                 self._loiter = HoldGuidance(leg.target)
             if t < self._loiter_until:
                 return
-        self.reached_seq = leg.seq
+        self._next(leg)
+
+    def _next(self, leg: Leg, surfaced: bool = False) -> None:
+        self.reached_seq = max(self.reached_seq, leg.seq)
         self._loiter_until = None
         self._loiter = None
         self._p0 = leg.target.copy()
+        if surfaced:
+            self._p0[2] = 0.0
         self._s = 0.0
         self.i += 1
         if self.i >= len(self.legs):
-            self.hold = HoldGuidance(leg.target)
+            self.hold = HoldGuidance(self._p0)
+
+    def _vertical(self, leg: Leg) -> bool:
+        return float(np.hypot(*(leg.target[:2] - self._p0[:2]))) < self.r_vertical
 
     def __call__(self, t: float, eta: np.ndarray) -> tuple[Reference, Reference]:
         if self.hold is None:
@@ -147,9 +187,18 @@ class MissionGuidance:
             return self.hold(t, eta)
         if self._loiter is not None:                                 # loitering: keep station
             return self._loiter(t, eta)
+        if self._surfacing is not None:                              # rising at the target
+            return self._surfacing(t, eta)
+        leg = self.legs[self.i]
+        if self._vertical(leg):                                      # dive / ascent in place
+            if self._vhold is None or self._vhold[0] != self.i:
+                self._vhold = (self.i, HoldGuidance(leg.target))
+            return self._vhold[1](t, eta)
         ref = self.trajectory(t)
         aim = self._along_path(self.look_ahead)
         theta_d, psi_d = self._aim(eta[:3], aim, _Z6[:3], eta[5])
+        if self.heading_filter is not None:
+            theta_d, psi_d = self.heading_filter(t, np.array([theta_d, psi_d]))
         eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)
 

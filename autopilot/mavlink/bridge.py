@@ -7,7 +7,10 @@ do its non-blocking I/O.
 
 Modes (ArduSub numbers, ``interface.MODES``):
 - AUTO: the uploaded mission (``guidance.mission.MissionGuidance``, from the current
-  estimate); at its end the vehicle holds station (POSHOLD behaviour, no LOS flip);
+  estimate, flown with the same guidance spec as the scenario's trajectory: the bounded
+  law's path clock and LOS filter); RTL goes back over the launch point and rises to the
+  surface; a mission that ends without RTL does the same after its last item; the vehicle
+  then holds at the surface (it floats: missions fly a slightly positive vehicle);
 - POSHOLD / ALT_HOLD: station keeping where the vehicle was when the mode was entered;
 - GUIDED: station keeping at the last SET_POSITION_TARGET_LOCAL_NED;
 - SURFACE: station keeping at the surface above the vehicle;
@@ -22,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from autopilot.core import Autopilot
+from autopilot.guidance.factory import GuidanceSpec
 from autopilot.guidance.los import LineOfSight
 from autopilot.guidance.mission import HoldGuidance, Leg, MissionGuidance
 from autopilot.observers.fused import FusedObserver
@@ -45,9 +49,12 @@ def guidance_params() -> list[ParamSpec]:
             ParamSpec("FUSE_DRIFT", 1e-4, 0.0, 1.0, "fused observer: drift random walk, (m/s)^2/s")]
 
 
-def legs_from_items(items, origin: Origin, speed: float, launch: np.ndarray) -> list[Leg]:
+def legs_from_items(items, origin: Origin, speed: float, launch: np.ndarray,
+                    end_afloat: bool = True) -> list[Leg]:
     """Mission items -> NED legs: waypoints, loiters (param1 s), speed changes (param2 m/s),
-    return to launch (a leg back to the launch point)."""
+    return to launch (back over the launch point at the depth it is at, then up to the
+    surface). With ``end_afloat`` a mission whose last leg is not a return to launch gets
+    one more, implicit (it reports no item of its own)."""
     legs: list[Leg] = []
     for it in items:
         if it.command == mi.DO_CHANGE_SPEED:
@@ -58,8 +65,15 @@ def legs_from_items(items, origin: Origin, speed: float, launch: np.ndarray) -> 
             loiter = float(it.param1) if it.command == mi.NAV_LOITER_TIME and math.isfinite(it.param1) else 0.0
             legs.append(Leg(np.array([n, e, d], dtype=float), speed, max(loiter, 0.0), it.seq))
         elif it.command == mi.NAV_RETURN_TO_LAUNCH:
-            legs.append(Leg(np.array(launch, dtype=float), speed, 0.0, it.seq))
+            legs.append(_home_leg(legs, launch, speed, it.seq))
+    if end_afloat and legs and not legs[-1].surface:
+        legs.append(_home_leg(legs, launch, speed, legs[-1].seq))
     return legs
+
+
+def _home_leg(legs: list[Leg], launch: np.ndarray, speed: float, seq: int) -> Leg:
+    depth = float(legs[-1].target[2]) if legs else 0.0
+    return Leg(np.array([launch[0], launch[1], depth], dtype=float), speed, 0.0, seq, surface=True)
 
 
 @dataclass
@@ -78,6 +92,8 @@ class MavlinkBridge:
         self.origin = origin
         self.launch = np.array(launch, dtype=float)
         self.trajectory_guidance = ap.guidance
+        # missions are flown with the trajectory's guidance spec (LOS, path clock, filter)
+        self.spec = getattr(ap.guidance, "spec", None) or GuidanceSpec(los=True)
         self._mode: int | None = None
         self._mission_version = -1
         self._legs: list[Leg] = []
@@ -91,7 +107,7 @@ class MavlinkBridge:
         return ParamTable(guidance_params())
 
     def _los(self) -> LineOfSight:
-        return LineOfSight(self.mav.params["LOS_LOOKAHEAD"])
+        return self.spec.line_of_sight(self.mav.params["LOS_LOOKAHEAD"])
 
     def _here(self) -> np.ndarray:
         est = self.ap.estimate
@@ -131,7 +147,9 @@ class MavlinkBridge:
         if mode == MODES["AUTO"] and self._legs:
             start = self.mav.commands.mission_current
             legs = [lg for lg in self._legs if lg.seq >= start] or self._legs
-            self._mission = MissionGuidance(legs, here, self._los(), self.mav.params["WPNAV_RADIUS"])
+            self._mission = MissionGuidance(legs, here, self._los(), self.mav.params["WPNAV_RADIUS"],
+                                            pacing=self.spec.clock(),
+                                            heading_filter=self.spec.heading_filter())
             self.ap.guidance = self._mission
         elif mode == MODES["GUIDED"] and self.mav.commands.guided_target is not None:
             gt = self.mav.commands.guided_target

@@ -25,6 +25,7 @@ reference:
   t_ramp: 60.0
 controller:
   type: underactuated_pch
+  form: thesis                     # eq 5.15 as printed (the thesis' runs); the default is bounded
   rate: 50.0
   actuated: [surge, heave, pitch, yaw]
   q_pos: 5.0
