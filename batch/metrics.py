@@ -46,6 +46,8 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
         "rms_pos_error_m": _rms(pos_err[after_c]),
         "max_pos_error_m": float(np.nanmax(pos_err[after_c])),
         "final_pos_error_m": float(pos_err[-1]),
+        "final_depth_m": float(sim.position[-1, 2]),
+        "min_depth_m": float(sim.position[:, 2].min()),       # < 0: above the sea surface
         "rms_att_error_rad": _rms(att_err[after_c]),
         "max_abs_roll_rad_after_settle": float(np.abs(sim.euler[after, 0]).max()),
         "peak_thrust_N": [float(x) for x in peak],

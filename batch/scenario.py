@@ -12,7 +12,7 @@ import numpy as np
 from plant_sim.current import CurrentConfig
 from plant_sim.plant import ACTUATORS
 from sensors.config import build_sensors, check_sensor_keys
-from vehicle.config import ConfigError, Section, load_yaml
+from vehicle.config import ConfigError, Section, load_yaml, merge
 from vehicle.model import VehicleParams, load_vehicle
 
 
@@ -41,23 +41,9 @@ class Scenario:
     observer: Section | None = None
 
 
-def merge(base: dict, overrides: dict) -> dict:
-    """Deep-merge ``overrides`` into a copy of ``base`` (mappings merge, other values replace;
-    a value of None deletes the key)."""
-    out = dict(base)
-    for k, v in overrides.items():
-        if v is None:
-            out.pop(k, None)
-        elif isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
 # the keys each section takes, read below (controller, reference, observer and sensors: in
 # their factories, which declare their own keys per type); an unknown key is an error
-TOP_KEYS = ("name", "description", "vehicle", "true_vehicle", "sensors", "sensor_overrides", "seed",
+TOP_KEYS = ("name", "description", "vehicle", "vehicle_overrides", "true_vehicle", "sensors", "sensor_overrides", "seed",
             "duration", "t_settle", "t_metrics_end", "plant", "current", "initial", "command",
             "reference", "controller", "observer")
 PLANT_KEYS = ("dt", "actuator")
@@ -78,7 +64,8 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         data = merge(data, overrides)
     top = Section(data, path.name).check_keys(TOP_KEYS)
     base = path.parent
-    nominal = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"))
+    vover = top.section("vehicle_overrides").data if top.has("vehicle_overrides") else None
+    nominal = load_vehicle(_rel(base, top.string("vehicle"), top, "vehicle"), vover)
     pert = top.section("true_vehicle", default={}).check_keys(TRUE_VEHICLE_KEYS)
     vehicle = nominal.perturbed(
         added_mass_scale=pert.number("added_mass_scale", default=1.0, positive=True),

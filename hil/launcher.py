@@ -185,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
                          "in realtime, duration + 300 in lockstep)")
     ap.add_argument("--set", dest="overrides", default="{}",
                     help='JSON object merged into the scenario, e.g. \'{"reference": {"t_ramp": 5}}\'')
+    ap.add_argument("--form", choices=("bounded", "thesis", "scenario"), default="bounded",
+                    help="form of the underactuated PCH law (default bounded, the saturation-aware "
+                         "form; thesis: eq 5.15 as printed; scenario: what the scenario file says)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -207,6 +210,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.duration is not None:
         over["duration"] = args.duration
     try:
+        if args.form != "scenario" and "form" not in over.get("controller", {}):
+            base = load_scenario(args.scenario, over)
+            if base.controller is not None and base.controller.string("type") == "underactuated_pch":
+                from batch.scenario import merge
+                over = merge(over, {"controller": {"form": args.form}})
         sc = load_scenario(args.scenario, over)
         if args.observer and sc.observer is not None and sc.observer.string("feedback", default="estimate") != "estimate":
             over["observer"]["feedback"] = "estimate"
@@ -217,7 +225,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.out or Path("runs") / f"{sc.name}-hil"
     timeout = args.timeout or (sc.duration * 3 + 120 if args.clock == "realtime" else sc.duration + 300)
-    con.print(f"[bold]{sc.name}[/bold] as processes: {args.transport}, {args.clock} clock, "
+    law = sc.controller.string("type") if sc.controller is not None else "open loop"
+    if law == "underactuated_pch":
+        law += f" ({sc.controller.string('form')} form)"
+    con.print(f"[bold]{sc.name}[/bold] as processes: {law}, {args.transport}, {args.clock} clock, "
               f"{sc.duration:g} s -> {out}/")
     t0 = time.perf_counter()
     rcs = launch(args.scenario, out, args.transport, args.clock, over, timeout, args.rate,

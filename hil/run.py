@@ -19,16 +19,23 @@ import json
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vehicle.config import ConfigError, load_yaml
 from vehicle.geo import ned_to_geodetic
-from vehicle.mission import DO_CHANGE_SPEED, NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, MissionItem, Origin
+from autopilot.guidance.factory import FORM_DEFAULT
+from vehicle.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, NAV_LOITER_TIME, NAV_WAYPOINT,
+                             MissionItem, Origin)
 
 from .common import CLOCKS, check_hil_scenario
 from .launcher import DEFAULT_OBSERVER, Children, _raise_interrupt, collect, free_port
+
+if TYPE_CHECKING:
+    from batch.scenario import Scenario
 
 DEFAULT_ORIGIN = Origin(41.1780, -8.5980, 0.0)
 
@@ -61,31 +68,96 @@ def path_items(sc, origin: Origin, spacing: float) -> list[MissionItem]:
     return items
 
 
-def resolve(target: Path, spacing: float, out: Path, observer: str | None):
-    """(scenario path, overrides, mission file for the ground, origin, plant mission or None)."""
+FIELD_SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "scenarios" / "field.yaml"
+PLAN_SUFFIXES = (".plan", ".waypoints", ".txt")
+SURFACE_START = {"initial": {"position": [0.0, 0.0, 0.0]}}      # afloat at home (the origin)
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What ``auv run`` flies, resolved once from the command line (see ``resolve``)."""
+    name: str
+    scenario: "Scenario"
+    scenario_path: Path
+    overrides: dict              # merged into the scenario by every process
+    mission_file: Path           # what the ground station uploads
+    origin: Origin
+    plant_mission: Path | None   # a scripted mission's plant events
+
+
+def _law_defaults(sc_path: Path, form: str | None) -> dict:
+    """The underactuated law flies its bounded form unless asked otherwise (``--form``, a
+    mission's ``controller:`` or ``--set``, which are merged after this)."""
     from batch.scenario import load_scenario
-    data = load_yaml(target)
+    sc = load_scenario(sc_path)
+    if sc.controller is None or sc.controller.string("type") != "underactuated_pch":
+        return {}
+    return {"controller": {"form": form or FORM_DEFAULT}}
+
+
+def _plan_duration(items: list[MissionItem], origin: Origin) -> float:
+    """s of simulated time a mission file is given: its path (from home, and back) at its
+    slowest speed, x 1.5, plus its loiters and 300 s (dive, surfacing, margin)."""
+    from ground.missions import items_to_ned
+    ned = items_to_ned(items, origin)
+    pts = np.vstack([[0.0, 0.0, 0.0], ned[~np.isnan(ned[:, 0])], [0.0, 0.0, 0.0]])
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    speeds = [it.param2 for it in items if it.command == DO_CHANGE_SPEED and it.param2 > 0]
+    loiter = sum(max(it.param1, 0.0) for it in items if it.command == NAV_LOITER_TIME)
+    return 1.5 * length / min([1.0, *speeds]) + loiter + 300.0
+
+
+def resolve(target: Path, spacing: float, out: Path, observer: str | None,
+            scenario: Path | None = None, form: str | None = None,
+            overrides: dict | None = None) -> RunPlan:
+    """The run of a target: a scripted mission (.yaml naming its scenario), a mission file
+    (.plan or .waypoints: flown on ``scenario``, default configs/scenarios/field.yaml, with the
+    origin at the file's home), or a scenario (its reference path sampled into waypoints).
+    Every mission launches afloat at its home."""
+    from batch.scenario import load_scenario, merge
+    if not target.is_file():
+        raise ConfigError(f"{target}: file not found")
     over: dict = {}
-    if "scenario" in data:                                       # a scripted mission
+    plant_mission = None
+    if target.suffix.lower() in PLAN_SUFFIXES:                    # a ground station's file
+        from ground.missions import read_plan, read_qgc_wpl, strip_home
+        items = (read_plan if target.suffix.lower() == ".plan" else read_qgc_wpl)(target)
+        home, rest = strip_home(items)
+        if home is None or not rest:
+            raise ConfigError(f"{target.name}: the mission has no items")
+        origin = Origin(float(home.lat), float(home.lon), 0.0)
+        sc_path = (scenario or FIELD_SCENARIO).resolve()
+        name, ground_mission = target.stem, target
+        over = {"duration": _plan_duration(rest, origin), "t_metrics_end": None}
+    elif "scenario" in (data := load_yaml(target)):               # a scripted mission
         from ground.missions import load_mission
         m = load_mission(target)
         if m.trajectory is not None:
             raise ConfigError(f"{target.name}: trajectory missions are flown with `auv hil` "
                               "(a MAVLink mission is a list of waypoints)")
+        if scenario is not None:
+            raise ConfigError(f"{target.name}: a scripted mission names its scenario; --scenario "
+                              "is for .plan and .waypoints files")
         if m.duration is not None:
             over["duration"] = m.duration
-        sc_path, origin, ground_mission, plant_mission = m.scenario, m.origin, target, target
-    else:
-        sc_path, origin, ground_mission, plant_mission = target, DEFAULT_ORIGIN, None, None
+        sc_path, origin, ground_mission, plant_mission, name = m.scenario, m.origin, target, target, m.name
+        over = merge(over, m.laws)
+    else:                                                          # a scenario
+        del data
+        sc_path, origin, ground_mission, name = target, DEFAULT_ORIGIN, None, target.stem
+    over = merge(merge(_law_defaults(sc_path, form), over), SURFACE_START)
+    if form is not None:
+        over = merge(over, _law_defaults(sc_path, form))
+    over = merge(over, overrides or {})
     sc = load_scenario(sc_path, over)
     if sc.observer is None or sc.sensors is None or observer:
-        from batch.scenario import merge
         over = merge({**DEFAULT_OBSERVER, "observer": {**DEFAULT_OBSERVER["observer"],
                                                        "type": observer or "fused"}}, over)
+        if observer:
+            over = merge(over, {"observer": {"type": observer}})
         sc = load_scenario(sc_path, over)
     check_hil_scenario(sc)
     if ground_mission is None:
-        from batch.scenario import merge
         from ground.missions import write_qgc_wpl
         out.mkdir(parents=True, exist_ok=True)
         ground_mission = out / "mission.waypoints"
@@ -97,14 +169,39 @@ def resolve(target: Path, spacing: float, out: Path, observer: str | None):
             over = merge(over, {"reference": {"path_duration": sc.duration}})
         sc = load_scenario(sc_path, over)
         check_hil_scenario(sc)
-    return sc, sc_path, over, ground_mission, origin, plant_mission
+    return RunPlan(name, sc, sc_path, over, ground_mission, origin, plant_mission)
+
+
+def check_endpoints(urls: list[str], allow_remote: bool) -> None:
+    """Each ``--gcs`` URL is udpout:/udpin:/tcp: HOST:PORT; HOST must be loopback unless
+    ``allow_remote``."""
+    import ipaddress
+    for url in urls:
+        kind, _, rest = url.partition(":")
+        host, _, port = rest.rpartition(":")
+        if kind not in ("udpout", "udpin", "udp", "tcp", "tcpin") or not port.isdigit() or not host:
+            raise ConfigError(f"--gcs {url}: expected udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550)")
+        if allow_remote:
+            continue
+        try:
+            loop = ipaddress.ip_address(host.strip("[]")).is_loopback
+        except ValueError:
+            loop = host == "localhost"
+        if not loop:
+            raise ConfigError(f"--gcs {url}: {host} is not a loopback address "
+                              "(--allow-remote sends MAVLink off this machine)")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="auv run", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("target", type=Path, help="a scenario (configs/scenarios) or a scripted "
-                                              "mission (configs/missions/*.yaml)")
+    ap.add_argument("target", type=Path, help="a mission file (QGroundControl .plan, QGC WPL "
+                    ".waypoints, or a scripted mission configs/missions/*.yaml) or a scenario")
+    ap.add_argument("--scenario", type=Path, default=None,
+                    help="vehicle, sensors, current and laws for a .plan / .waypoints file "
+                         "(default configs/scenarios/field.yaml)")
+    ap.add_argument("--form", choices=("bounded", "thesis"), default=None,
+                    help="form of the underactuated PCH law (default bounded; thesis: eq 5.15 as printed)")
     ap.add_argument("--transport", choices=("zenoh", "can"), default="zenoh")
     ap.add_argument("--clock", choices=CLOCKS, default="lockstep",
                     help="lockstep (default: as fast as the processes go) or realtime")
@@ -113,34 +210,53 @@ def main(argv: list[str] | None = None) -> int:
                     help="observer to run (default: the scenario's, else fused)")
     ap.add_argument("--spacing", type=float, default=10.0,
                     help="m between the waypoints sampled from a scenario's path (default 10)")
+    ap.add_argument("--gcs", action="append", default=[], metavar="URL",
+                    help="also send the vehicle's MAVLink to this ground station, e.g. "
+                         "udpout:127.0.0.1:14550 for QGroundControl or MAVProxy (repeatable); it "
+                         "can watch and command while the built-in station flies")
+    ap.add_argument("--allow-remote", action="store_true",
+                    help="allow --gcs addresses that are not loopback")
+    ap.add_argument("--linger", type=float, default=None,
+                    help="s of vehicle time the run goes on after the disarm (default 60 in "
+                         "lockstep, 10 in realtime)")
+    ap.add_argument("--set", dest="overrides", default="{}",
+                    help='JSON object merged into the scenario, e.g. \'{"controller": {"q_pos": 4}}\'')
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock bound, s")
     ap.add_argument("--key", type=Path, default=None, help="MAVLink 2 signing key file")
     args = ap.parse_args(argv)
     from rich.console import Console
     from rich.markup import escape
     con = Console()
-    name = args.target.stem
-    out = args.out or Path("runs") / f"{name}-run"
     try:
-        sc, sc_path, over, mission_file, origin, plant_mission = resolve(
-            args.target, args.spacing, out, args.observer)
+        user = json.loads(args.overrides)
+        if not isinstance(user, dict):
+            raise ValueError("--set: expected a JSON object")
+        check_endpoints(args.gcs, args.allow_remote)
+        plan = resolve(args.target, args.spacing, args.out or Path("runs") / f"{args.target.stem}-run",
+                       args.observer, args.scenario, args.form, user)
     except (ConfigError, ValueError) as exc:
         con.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)   # one line
         return 2
+    sc, name = plan.scenario, plan.name
+    out = args.out or Path("runs") / f"{args.target.stem}-run"
     out.mkdir(parents=True, exist_ok=True)
+    linger = args.linger if args.linger is not None else (60.0 if args.clock == "lockstep" else 10.0)
     wall_bound = args.timeout or (sc.duration * 1.5 + 300 if args.clock == "realtime" else sc.duration + 300)
     port = free_udp_port()
+    origin = plan.origin
     org = f"{origin.lat},{origin.lon},{origin.alt}"
-    common = [str(sc_path), "--transport", args.transport, "--clock", args.clock, "--out", str(out),
-              "--overrides", json.dumps(over)]
+    common = [str(plan.scenario_path), "--transport", args.transport, "--clock", args.clock,
+              "--out", str(out), "--overrides", json.dumps(plan.overrides)]
     kids = Children()
     server = None
     prev = {s: signal.signal(s, _raise_interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
     rc_ground = None
     t0 = time.perf_counter()
-    con.print(f"[bold]{name}[/bold]: plant + autopilot ({sc.controller.string('type')}, "
-              f"{sc.observer.string('type')} observer) over {args.transport}, {args.clock} clock, "
-              f"ground station over MAVLink -> {out}/")
+    form = sc.controller.string("form", default="") if sc.controller.string("type") == "underactuated_pch" else ""
+    con.print(f"[bold]{name}[/bold]: plant + autopilot ({sc.controller.string('type')}"
+              f"{f', {form} form' if form else ''}, {sc.observer.string('type')} observer) over "
+              f"{args.transport}, {args.clock} clock, ground station over MAVLink"
+              f"{''.join(f' + {g}' for g in args.gcs)} -> {out}/")
     try:
         if args.transport == "zenoh":
             common += ["--endpoint", f"tcp/127.0.0.1:{free_port()}"]
@@ -149,15 +265,18 @@ def main(argv: list[str] | None = None) -> int:
             server = LoopbackCanServer(timeout=15.0, log_path=str(out / "can_server.log"))
             common += ["--can-interface", "remote", "--can-channel", server.url]
         py = [sys.executable, "-m"]
-        plant_extra = ["--mission", str(plant_mission)] if plant_mission is not None else []
+        plant_extra = ["--mission", str(plan.plant_mission)] if plan.plant_mission is not None else []
         kids.start("plant", py + ["plant_sim", *common, *plant_extra], out / "plant.log")
         key = ["--mavlink-key", str(args.key)] if args.key else []
+        links = [a for g in args.gcs for a in ("--mavlink", g)]
+        remote = ["--allow-remote"] if args.allow_remote else []
         kids.start("autopilot", py + ["autopilot", *common, "--mavlink", f"udpin:127.0.0.1:{port}",
-                                      "--origin", org, *key], out / "autopilot.log")
+                                      *links, *remote, "--origin", org, *key], out / "autopilot.log")
         gkey = ["--key", str(args.key)] if args.key else []
         kids.start("ground", py + ["ground", "--connect", f"udpout:127.0.0.1:{port}", "--mission",
-                                   str(mission_file), "--origin", org, "--arm", "--start",
-                                   "--until-complete", "--disarm", "--timeout", str(wall_bound),
+                                   str(plan.mission_file), "--origin", org, "--arm", "--start",
+                                   "--until-complete", "--disarm", "--linger", f"{linger:g}",
+                                   "--name", name, "--timeout", str(wall_bound),
                                    "--connect-timeout", "180", "--out", str(out / "ground"),
                                    "--quiet", *gkey], out / "ground.log")
         deadline = time.monotonic() + wall_bound + 60
@@ -190,10 +309,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     m = got["metrics"]
     from batch.plots import plot_closed_loop
-    plot_closed_loop(got["result"], out, sc.name)
+    plot_closed_loop(got["result"], out, name)
     con.print(f"mission {'completed' if rc_ground == 0 else 'FAILED'} in {wall:.0f} s wall "
               f"({m['sim_time_s']:.0f} s simulated); tracking RMS {m['rms_pos_error_m']:.2f} m, "
-              f"estimate horizontal RMS {m.get('est_rms_horiz_error_m', float('nan')):.2f} m; "
+              f"estimate horizontal RMS {m.get('est_rms_horiz_error_m', float('nan')):.2f} m, "
+              f"final depth {m.get('final_depth_m', float('nan')):.2f} m; "
               f"wrote {out}/ (metrics.json, closed_loop.png, ground/ground.tlog, ground/*.png)")
     return 0 if rc_ground == 0 else 1
 

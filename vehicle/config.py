@@ -46,6 +46,20 @@ class ConfigError(ValueError):
     """A configuration file is missing a key or has a value of the wrong kind."""
 
 
+def merge(base: dict, overrides: dict) -> dict:
+    """Deep-merge ``overrides`` into a copy of ``base`` (mappings merge, other values replace;
+    a value of None deletes the key)."""
+    out = dict(base)
+    for k, v in overrides.items():
+        if v is None:
+            out.pop(k, None)
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping from ``path``; a clear ConfigError for anything else."""
     p = Path(path)

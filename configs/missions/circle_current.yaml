@@ -4,6 +4,7 @@
 name: circle_current
 description: ch5 circle at 25 m; current onset, stronger bias, 30 s tail thruster failure
 scenario: ../scenarios/ch5_circle.yaml
+controller: {form: bounded}       # the saturation-aware law (the scenario pins the thesis form)
 origin: {lat: 41.185, lon: -8.705, alt: 0.0}
 duration: 400.0
 trajectory:                       # the keys of a scenario's reference: section

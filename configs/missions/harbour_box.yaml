@@ -1,11 +1,12 @@
 # A box survey off Leixoes at 5-10 m depth, with a loiter at each far corner and return to
-# launch, under the ch6 fused-observer scenario (beacon at 1 Hz). The GCS link drops for a
-# minute (the ground station's event) while the plant cuts the beacon and then thins the
-# depth sensor. The same mission, exported by ground.missions, is in harbour_box.waypoints and
-# harbour_box.plan.
+# launch, under the field scenario (beacon at 1 Hz, GNSS at the surface). The vehicle launches
+# afloat at the origin, dives to the first item, and after the return to launch rises to the
+# surface over the launch point. The GCS link drops for a minute (the ground station's event)
+# while the plant cuts the beacon and then thins the depth sensor. The same mission, exported
+# by ground.missions, is in harbour_box.waypoints and harbour_box.plan.
 name: harbour_box
 description: 200 m x 100 m box at 5-10 m, loiters, RTL; beacon outage, GCS link loss, depth dropout
-scenario: ../scenarios/ch6_fused_1hz.yaml
+scenario: ../scenarios/field.yaml       # trimmed MARES, bounded law, fused observer, surface GNSS
 origin: {lat: 41.185, lon: -8.705, alt: 0.0}       # deg, deg, m (the sea surface)
 duration: 1200.0                                  # s
 waypoints:                                        # m NED about the origin; depth m

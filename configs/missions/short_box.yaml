@@ -1,9 +1,9 @@
-# A short box (40 m x 20 m at 6-8 m) with a loiter and return to launch, under the ch6 fused-
-# observer scenario, with a 60 s beacon outage and a depth-sensor dropout burst: the
+# A short box (40 m x 20 m at 6-8 m) with a loiter and return to launch, under the field
+# scenario, with a 60 s beacon outage and a depth-sensor dropout burst: the
 # end-to-end test of `auv run` (about 30 s of wall time in lockstep).
 name: short_box
 description: 40 m x 20 m box at 6-8 m, loiter, RTL; beacon outage, depth dropout burst
-scenario: ../scenarios/ch6_fused_1hz.yaml
+scenario: ../scenarios/field.yaml       # trimmed MARES, bounded law, fused observer, surface GNSS
 origin: {lat: 41.185, lon: -8.705, alt: 0.0}
 duration: 600.0
 waypoints:

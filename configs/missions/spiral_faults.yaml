@@ -4,6 +4,7 @@
 name: spiral_faults
 description: ch5 spiral 2 m -> 60 m; beacon dropout bursts, GCS link loss, permanent thruster loss
 scenario: ../scenarios/ch5_spiral.yaml
+controller: {form: bounded}       # the saturation-aware law (the scenario pins the thesis form)
 origin: {lat: 41.185, lon: -8.705, alt: 0.0}
 duration: 800.0
 trajectory:

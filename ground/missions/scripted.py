@@ -192,6 +192,7 @@ class ScriptedMission:
     return_to_launch: bool = False
     events: tuple[Event, ...] = ()     # sorted by t
     thrusters: tuple[str, ...] = field(default=(), repr=False)   # the vehicle's thruster names
+    laws: dict = field(default_factory=dict, repr=False)   # controller / observer merged into the scenario
 
     def events_for(self, owner: str) -> list[Event]:
         """The events the process ``owner`` ('plant' or 'ground') applies, sorted by time."""
@@ -352,7 +353,8 @@ def _compose(text: str, name: str) -> tuple[Any, dict[str, int]]:
 
 
 TOP_KEYS = ("name", "description", "scenario", "origin", "duration", "waypoints", "trajectory",
-            "return_to_launch", "events")
+            "return_to_launch", "events", "controller", "observer")
+SCENARIO_SECTIONS = ("controller", "observer")   # merged into the scenario (its keys, its checks)
 WAYPOINT_KEYS = ("x", "y", "lat", "lon", "depth", "speed", "loiter_s")
 # a trajectory takes the keys of a scenario's reference section of the same type
 TRAJ_KEYS = {kind: REFERENCE_KEYS[kind] for kind in ("circle", "helix")}
@@ -370,7 +372,9 @@ def load_mission(path: str | Path) -> ScriptedMission:
     c = _Ctx(p.name, lines)
     top = c.mapping(data, "", TOP_KEYS)
 
-    scenario, thrusters = _scenario(c, top, p.parent)
+    laws = {k: c.mapping(top[k], k, tuple(map(str, top[k])) if isinstance(top[k], dict) else ())
+            for k in SCENARIO_SECTIONS if k in top}
+    scenario, thrusters = _scenario(c, top, p.parent, laws)
     o = c.mapping(c.raw(top, "origin", ""), "origin", ("lat", "lon", "alt"))
     origin = Origin(c.number(o, "lat", "origin", "deg", lo=-90, hi=90),
                     c.number(o, "lon", "origin", "deg", lo=-180, hi=180),
@@ -398,21 +402,27 @@ def load_mission(path: str | Path) -> ScriptedMission:
         name=c.string(top, "name", "", default=p.stem),
         description=c.string(top, "description", "", default=""),
         path=p, scenario=scenario, origin=origin, duration=duration, waypoints=waypoints,
-        trajectory=trajectory, return_to_launch=rtl, events=events, thrusters=thrusters)
+        trajectory=trajectory, return_to_launch=rtl, events=events, thrusters=thrusters,
+        laws=laws)
 
 
-def _scenario(c: _Ctx, top: dict, base: Path) -> tuple[Path, tuple[str, ...]]:
-    """The scenario file, validated in full (batch.scenario.load_scenario), and its vehicle's
-    thruster names."""
+def _scenario(c: _Ctx, top: dict, base: Path, laws: dict) -> tuple[Path, tuple[str, ...]]:
+    """The scenario file with the mission's ``controller`` / ``observer`` sections merged in,
+    validated in full (batch.scenario.load_scenario), and its vehicle's thruster names."""
     from batch.scenario import load_scenario
     rel = c.string(top, "scenario", "")
     sp = (base / rel).resolve()
     if not sp.is_file():
         raise c.error("scenario", f"file not found: {sp}")
     try:
-        sc = load_scenario(sp)
+        load_scenario(sp)
     except ConfigError as exc:
         raise c.error("scenario", f"bad scenario: {exc}") from None
+    try:
+        sc = load_scenario(sp, laws)
+    except ConfigError as exc:
+        key = next(iter(laws), "scenario")
+        raise c.error(key, f"with the scenario {sp.name}: {exc}") from None
     return sp, tuple(sc.vehicle.thrusters.names)
 
 
