@@ -17,8 +17,9 @@ def plot_run(res: SimResult, out_dir: Path, title: str) -> list[Path]:
     paths = []
     fig = plt.figure(figsize=(11, 8))
     ax = fig.add_subplot(2, 2, 1, projection="3d")
-    ax.plot(res.position[:, 0], res.position[:, 1], -res.position[:, 2])
-    ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("up [m]")
+    ax.plot(res.position[:, 0], res.position[:, 1], res.position[:, 2])
+    ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("depth [m]")
+    _surface_3d(ax, res.position)
     ax.set_title("path")
     ax2 = fig.add_subplot(2, 2, 2)
     for i, n in enumerate(["roll", "pitch", "yaw"]):
@@ -98,24 +99,49 @@ def plot_estimation(res, out_dir: Path, title: str) -> Path:
     return p
 
 
+def _surface_3d(ax, P: np.ndarray) -> None:
+    """Depth axis (z, positive down) of a 3-D path plot: inverted, always including the surface
+    z = 0, which is drawn as the outline of the plotted area and labelled 'surface'."""
+    P = P[np.all(np.isfinite(P), axis=1)]
+    if not len(P):
+        return
+    (n0, e0), (n1, e1) = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
+    ax.plot([n0, n1, n1, n0, n0], [e0, e0, e1, e1, e0], [0.0] * 5, color="tab:cyan", lw=1.0,
+            label="surface")
+    lo, hi = min(float(P[:, 2].min()), 0.0), max(float(P[:, 2].max()), 0.0)
+    pad = max(0.05 * (hi - lo), 0.5)
+    ax.set_zlim(hi + pad, lo - pad)                     # inverted: depth grows downwards
+
+
 def plot_closed_loop(res, out_dir: Path, title: str) -> list[Path]:
-    """3-D path vs reference, position/attitude errors, thrust or tau, shaped Hamiltonian; with
-    an observer, also ``estimation.png`` (``plot_estimation``)."""
+    """3-D path vs reference (depth positive down, the surface shown), position/attitude
+    errors, thrust or tau, shaped Hamiltonian; with an observer, also ``estimation.png``
+    (``plot_estimation``). ``title`` (the mission's or scenario's name) titles the figure."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig = closed_loop_figure(res, title)
+    p = out_dir / "closed_loop.png"
+    fig.savefig(p, dpi=85)
+    plt.close(fig)
+    paths = [p]
+    if "est_eta" in res.log and "est_nu" in res.log:
+        paths.append(plot_estimation(res, out_dir, title))
+    return paths
+
+
+def closed_loop_figure(res, title: str):
+    """The figure of ``plot_closed_loop`` (not saved)."""
     from .metrics import position_errors
     from vehicle.kinematics import wrap_angle
-    out_dir.mkdir(parents=True, exist_ok=True)
     sim, log = res.sim, res.log
     tc, pos_err = position_errors(res)
     idx = np.clip(np.searchsorted(sim.t, tc - 1e-9), 0, len(sim.t) - 1)
     att_err = wrap_angle(sim.euler[idx] - log["eta_d"][:, 3:])
     fig = plt.figure(figsize=(13, 9))
     ax = fig.add_subplot(2, 3, 1, projection="3d")
-    ax.plot(log["ref_eta"][:, 0], log["ref_eta"][:, 1], -log["ref_eta"][:, 2], "k--", lw=1, label="reference")
-    ax.plot(sim.position[:, 0], sim.position[:, 1], -sim.position[:, 2], lw=1.2, label="vehicle")
-    ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("up [m]")
-    zs = np.concatenate([-log["ref_eta"][:, 2], -sim.position[:, 2]])
-    zc, zr = 0.5 * (zs.max() + zs.min()), max(0.5 * (zs.max() - zs.min()), 1.0)
-    ax.set_zlim(zc - zr, zc + zr)
+    ax.plot(log["ref_eta"][:, 0], log["ref_eta"][:, 1], log["ref_eta"][:, 2], "k--", lw=1, label="reference")
+    ax.plot(sim.position[:, 0], sim.position[:, 1], sim.position[:, 2], lw=1.2, label="vehicle")
+    ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("depth [m]")
+    _surface_3d(ax, np.vstack([log["ref_eta"][:, :3], sim.position]))
     ax.legend(), ax.set_title("path")
     ax = fig.add_subplot(2, 3, 2)
     ax.plot(tc, pos_err)
@@ -150,10 +176,4 @@ def plot_closed_loop(res, out_dir: Path, title: str) -> list[Path]:
     ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
     fig.suptitle(title)
     fig.tight_layout()
-    p = out_dir / "closed_loop.png"
-    fig.savefig(p, dpi=85)
-    plt.close(fig)
-    paths = [p]
-    if "est_eta" in log and "est_nu" in log:
-        paths.append(plot_estimation(res, out_dir, title))
-    return paths
+    return fig

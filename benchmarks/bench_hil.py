@@ -5,14 +5,18 @@
    the in-process batch run of the same scenario measured in this invocation.
 2. Realtime: sensor -> command latency (INS sample published by the plant -> the first
    command that could use it arrives back at the plant) at 50 Hz.
-3. Realtime: autopilot loop lateness p50/p99/max at 50, 100 and 400 Hz.
+3. Realtime: the autopilot loop at 50, 200 and 400 Hz: achieved rate, deadlines skipped
+   after stalls (hil/clock.py), lateness p50/p99/max, compute time, overruns; the plant's
+   command timeouts and the autopilot's safe events. ``--load N`` runs N busy-loop processes
+   (``while True: pass``) alongside the realtime runs (2 loads both cores).
 
-    python benchmarks/bench_hil.py [--duration 800] [--rt-duration 15]
+    python benchmarks/bench_hil.py [--duration 800] [--rt-duration 15] [--rt-only] [--load 2]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -41,6 +45,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=800.0, help="lockstep runs, simulated s")
     ap.add_argument("--rt-duration", type=float, default=15.0, help="realtime runs, s")
+    ap.add_argument("--rt-only", action="store_true", help="only the realtime runs")
+    ap.add_argument("--load", type=int, default=0, metavar="N",
+                    help="busy-loop processes running alongside the realtime runs")
     args = ap.parse_args()
     con = Console(width=120)
     over = {**FUSED, "duration": args.duration}
@@ -48,7 +55,13 @@ def main() -> None:
         over["t_metrics_end"] = None
         over["reference"] = {"t_ramp": min(60.0, args.duration / 4)}
     tmp = Path(tempfile.mkdtemp(prefix="bench_hil_"))
+    if not args.rt_only:
+        lockstep(con, over, args.duration, tmp)
+    realtime(con, args.rt_duration, args.load, tmp)
+    con.print(f"(runs kept in {tmp})")
 
+
+def lockstep(con: Console, over: dict, duration: float, tmp: Path) -> None:
     sc = load_scenario(SC, over)
     run_closed_loop(sc, duration=2.0)                        # numba cache warm
     t0 = time.perf_counter()
@@ -57,7 +70,7 @@ def main() -> None:
     rtf_batch = sc.duration / wall_batch
     con.print(f"in-process batch: {sc.duration:g} s in {wall_batch:.1f} s ({rtf_batch:.1f}x)")
 
-    t = Table(title=f"process stack, ch5_spiral + fused observer ({args.duration:g} s, lockstep)")
+    t = Table(title=f"process stack, ch5_spiral + fused observer ({duration:g} s, lockstep)")
     for c in ("run", "wall [s]", "real-time factor", "ratio to batch", "ticks", "RMS pos [m]"):
         t.add_column(c, justify="right")
     from batch.metrics import closed_loop_metrics
@@ -65,7 +78,7 @@ def main() -> None:
               f"{closed_loop_metrics(sc, res)['rms_pos_error_m']:.3f}")
     for transport in ("zenoh", "can"):
         out = tmp / f"lockstep_{transport}"
-        rcs = launch(SC, out, transport, "lockstep", over, timeout=args.duration * 2 + 300, echo=con.print)
+        rcs = launch(SC, out, transport, "lockstep", over, timeout=duration * 2 + 300, echo=con.print)
         if rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
             t.add_row(f"lockstep {transport}", "failed", str(rcs), "", "", "")
             continue
@@ -77,28 +90,43 @@ def main() -> None:
                   f"{m['rms_pos_error_m']:.3f}")
     con.print(t)
 
-    rt = Table(title=f"realtime, {args.rt_duration:g} s per run (zenoh)")
-    for c in ("control rate", "achieved [Hz]", "lateness p50 / p99 / max [ms]", "compute p50 / p99 [ms]",
-              "overruns", "sensor->command p50 / p99 / max [ms]"):
+
+def realtime(con: Console, rt_duration: float, load: int, tmp: Path) -> None:
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL)
+            for _ in range(load)]
+    try:
+        _realtime(con, rt_duration, load, tmp)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+
+
+def _realtime(con: Console, rt_duration: float, load: int, tmp: Path) -> None:
+    rt = Table(title=f"realtime, {rt_duration:g} s per run (zenoh), "
+                     + (f"{load} busy-loop processes alongside" if load else "no added load"))
+    for c in ("control rate", "achieved [Hz]", "ticks / skipped", "lateness p50 / p99 / max [ms]",
+              "compute p50 / p99 [ms]", "overruns", "cmd timeouts / safe events",
+              "sensor->command p50 / p99 / max [ms]"):
         rt.add_column(c, justify="right")
-    for rate in (50.0, 100.0, 400.0):
-        o = {**FUSED, "duration": args.rt_duration, "reference": {"t_ramp": args.rt_duration / 4},
+    for rate in (50.0, 200.0, 400.0):
+        o = {**FUSED, "duration": rt_duration, "reference": {"t_ramp": rt_duration / 4},
              "t_metrics_end": None, "controller": {"rate": rate}}
         if rate == 400.0:
             o["plant"] = {"dt": 0.0025}                        # a whole number of plant steps per tick
         out = tmp / f"rt_{rate:g}"
-        rcs = launch(SC, out, "zenoh", "realtime", o, timeout=args.rt_duration * 3 + 120, echo=con.print)
+        rcs = launch(SC, out, "zenoh", "realtime", o, timeout=rt_duration * 3 + 120, echo=con.print)
         if rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
-            rt.add_row(f"{rate:g} Hz", "failed", str(rcs), "", "", "")
+            rt.add_row(f"{rate:g} Hz", "failed", str(rcs), "", "", "", "", "")
             continue
         ps, ast = stats(out)
         lp, lat = ast["loop"], ps["sensor_to_command_ms"]
-        rt.add_row(f"{rate:g} Hz", f"{lp['rate_hz']:.2f}",
+        rt.add_row(f"{rate:g} Hz", f"{lp['rate_hz']:.2f}", f"{lp['ticks']} / {lp['skipped_deadlines']}",
                    f"{lp['lateness_p50_ms']:.3f} / {lp['lateness_p99_ms']:.3f} / {lp['lateness_max_ms']:.2f}",
                    f"{lp['compute_p50_ms']:.3f} / {lp['compute_p99_ms']:.3f}", str(lp["overruns"]),
+                   f"{ps['cmd_timeouts']} / {ast['safe_events']}",
                    f"{lat['p50']:.2f} / {lat['p99']:.2f} / {lat['max']:.2f}")
     con.print(rt)
-    con.print(f"(runs kept in {tmp})")
 
 
 if __name__ == "__main__":

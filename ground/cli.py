@@ -6,8 +6,13 @@
 Order: check every argument and read the mission file (nothing is sent before this passed),
 connect (HEARTBEAT both ways), upload the mission, arm, start (MAV_CMD_MISSION_START), follow
 it with the live view (or progress lines with ``--quiet`` or without a terminal) until it
-completes, the timeout runs out or Ctrl-C; then write the tlog, the plots and
-``summary.json`` into ``--out``, whatever happened.
+completes, the timeout runs out or Ctrl-C; ``--disarm`` then disarms, and ``--linger S``
+keeps receiving and recording for S s of the vehicle's time (``time_boot_ms``) after that;
+then write the tlog, the plots (titled ``--name``, default the mission file's stem; on
+mission time, ``ground.plots``) and ``summary.json`` into ``--out``, whatever happened.
+``summary.json`` has, besides the mission's outcome, ``disarmed_at_s`` (mission time of the
+disarm), ``final_depth_m`` (the last depth seen) and ``max_depth_after_disarm_m`` /
+``min_depth_after_disarm_m``, all from the tlog.
 
 Ground events: a ``.yaml`` mission's ``gcs_link_loss`` events (``events_for("ground")``) are
 applied while following: from ``t`` to ``until`` the station is muted (``GroundStation.mute``:
@@ -62,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="follow the mission until it completes, then exit (0), or exit 1 if it "
                         "stops or the timeout runs out")
     p.add_argument("--disarm", action="store_true", help="disarm at the end (after success)")
+    p.add_argument("--linger", type=float, default=0.0, metavar="S",
+                   help="after the disarm (or the mission's end), keep receiving and recording "
+                        "telemetry for S s of the vehicle's time (time_boot_ms), so the tlog and "
+                        "the plots show what it does then (default 0: stop at once)")
+    p.add_argument("--name", metavar="NAME",
+                   help="the mission's name, in the plots' titles (default: the mission file's "
+                        "name without its extension)")
     p.add_argument("--arm-wait", type=float, default=60.0, metavar="S",
                    help="keep trying to arm while the pre-arm checks refuse, up to S s (default 60)")
     p.add_argument("--timeout", type=float, metavar="S",
@@ -180,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         v = getattr(args, name)
         if v is not None and not v > 0:
             return _fail_usage(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
+    if not (math.isfinite(args.linger) and args.linger >= 0):
+        return _fail_usage(f"--linger must be >= 0 s, got {args.linger:g}")
     key = None
     if args.key is not None:
         from autopilot.mavlink.vehicle import load_signing_key
@@ -286,6 +300,15 @@ def run(args, mission, origin, key) -> int:
             if args.disarm:
                 step = "disarm"
                 gs.disarm(timeout=left(3.0))
+            if args.linger > 0:
+                step = "linger"
+                _say(interactive, f"recording {args.linger:g} s of vehicle time after the "
+                                  + ("disarm" if args.disarm else "mission"))
+                got = gs.linger(args.linger, timeout=left(), on_tick=tick)
+                summary.update(linger_s=args.linger, lingered_vehicle_s=round(got, 3))
+                if got < args.linger:
+                    _say(interactive, f"linger ended after {got:.1f} s of vehicle time "
+                                      "(vehicle silent or timeout)")
             code = EXIT_OK
     except (GroundStationError, WaitTimeout) as exc:
         summary.update(result="failed", step=step, error=str(exc))
@@ -298,8 +321,15 @@ def run(args, mission, origin, key) -> int:
         summary["tlog"] = str(tlog_path)
         summary["tlog_messages"] = gs.tlog.count if gs.tlog else 0
         summary["wall_s"] = round(time.monotonic() - t0, 3)
-        _write_results(args, tlog_path, items, origin, out, summary)
+        _write_results(args, tlog_path, items, origin, out, summary, mission_name(args))
     return code
+
+
+def mission_name(args) -> str:
+    """``--name``, else the mission file's stem, else "vehicle" (no mission file)."""
+    if args.name:
+        return args.name
+    return Path(args.mission).stem if args.mission is not None else "vehicle"
 
 
 def _say(interactive: bool, text: str) -> None:
@@ -307,7 +337,7 @@ def _say(interactive: bool, text: str) -> None:
         print(text, flush=True)
 
 
-def _write_results(args, tlog_path, items, origin, out, summary) -> None:
+def _write_results(args, tlog_path, items, origin, out, summary, name: str) -> None:
     from ground import plots
     try:
         if args.no_plots:
@@ -315,7 +345,7 @@ def _write_results(args, tlog_path, items, origin, out, summary) -> None:
             full = plots.summarize(s, items, origin, summary)
             (out / "summary.json").write_text(json.dumps(full, indent=2) + "\n")
         else:
-            plots.plot_tlog(tlog_path, items, origin, out, summary)
+            plots.plot_tlog(tlog_path, items, origin, out, summary, name)
         print(f"wrote {out}/ (ground.tlog, summary.json"
               + ("" if args.no_plots else ", track/depth/errors/thrusters.png") + ")",
               flush=True)

@@ -1,7 +1,8 @@
 """What the operator sees: a ``rich`` live table, or one progress line every few seconds.
 
 Both read only the ground station's telemetry cache (``GroundStation.latest``, ``named``,
-``failsafes``, ``texts``), never the link, so drawing can never hold up a wait.
+``vehicle_time``, ``failsafes``, ``texts``), never the link, so drawing can never hold up a
+wait.
 """
 from __future__ import annotations
 
@@ -28,6 +29,8 @@ def snapshot(gs, progress=None) -> dict[str, str]:
     """Every field shown, as text (the table and the progress line use the same values)."""
     out: dict[str, str] = {}
     out["mode"] = gs.mode or "-"
+    tv = gs.vehicle_time()
+    out["vehicle time"] = "-" if tv is None else f"{tv:.1f} s (time_boot_ms)"
     out["armed"] = "ARMED" if gs.armed else "disarmed"
     lp = gs.latest("LOCAL_POSITION_NED", STALE_S)
     out["position"] = (f"N {lp.x:.1f}  E {lp.y:.1f} m" if lp else "-")
@@ -134,6 +137,7 @@ class ProgressLines:
         if force or now >= self._next:
             self._next = now + self.period
             s = snapshot(self.gs, progress)
-            print(f"[{now - self._t0:6.1f} s] {s['mode']} {s['armed']} | {s['position']} "
+            print(f"[{now - self._t0:6.1f} s] vehicle t {s['vehicle time'].split(' (')[0]} | "
+                  f"{s['mode']} {s['armed']} | {s['position']} "
                   f"depth {s['depth']} | {s['mission']} | {s['errors']} | failsafes "
                   f"{s['failsafes']}", file=self.stream, flush=True)

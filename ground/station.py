@@ -39,8 +39,11 @@ MANUAL)").
   vehicle's simulation clock (``sim_time``): the harness's clock, not telemetry.
 - Mission (simulation) time: ``sim_time()`` is the vehicle's ``VehicleState.t`` if it sends a
   NAMED_VALUE_FLOAT ``t_sim`` (extrapolated at wall rate since the latest one), else None.
-  No standard message the vehicle sends carries it: every ``time_boot_ms`` is wall time since
-  the vehicle's boot.
+- Vehicle time: ``vehicle_time()`` is the ``time_boot_ms`` of the latest message heard that
+  has one, in s (``ground.plots.VehicleClock``: unwrapped), not extrapolated: it advances only
+  as the vehicle's clock does (simulation time where the vehicle stamps with it). The plots'
+  time axis and ``linger`` use it. ``linger(S)`` keeps receiving (and recording) until the
+  vehicle's clock has advanced S s.
 - Signing: with ``key`` (32 bytes, ``autopilot.mavlink.load_signing_key``'s file format) every
   message sent is signed (pymavlink's ``setup_signing``) and unsigned or badly signed messages
   from the vehicle are dropped.
@@ -235,6 +238,9 @@ class GroundStation:
         self.suppressed = 0                               # sends dropped while muted
         self.ignored = 0                                  # messages ignored while muted
         self._sim_clock: tuple[float, float] | None = None   # (t_sim, monotonic received)
+        from ground.plots import VehicleClock
+        self._vehicle_clock = VehicleClock()
+        self.vehicle_time_at: float | None = None          # monotonic, when it last advanced
         self._chunks: dict[int, list[bytes]] = {}
         self._closed = False
 
@@ -300,6 +306,34 @@ class GroundStation:
         t, at = self._sim_clock
         return t + (time.monotonic() - at)
 
+    def vehicle_time(self) -> float | None:
+        """The vehicle's clock (s): the latest ``time_boot_ms`` heard; None before one."""
+        return self._vehicle_clock.t
+
+    def linger(self, seconds: float, *, timeout: float, on_tick: Callable[[], None] | None = None,
+               stall_s: float = 5.0) -> float:
+        """Keep receiving (and recording) until the vehicle's clock has advanced ``seconds``
+        s; returns how far it advanced. Ends early, without error, if ``timeout`` s of wall
+        time pass or the vehicle's clock does not advance for ``stall_s`` s of wall time (the
+        vehicle stopped)."""
+        self.pump(0.0)
+        t0 = self.vehicle_time()
+        start = time.monotonic()
+        deadline = start + timeout
+        while True:
+            now = time.monotonic()
+            tv = self.vehicle_time()
+            if t0 is None:
+                t0 = tv
+            done = 0.0 if t0 is None or tv is None else tv - t0
+            if done >= seconds or now >= deadline:
+                return done
+            if now - max(self.vehicle_time_at or start, start) > stall_s:
+                return done
+            self.pump(min(0.1, deadline - now))
+            if on_tick is not None:
+                on_tick()
+
     def heartbeat(self) -> None:
         if self._muted:
             self.suppressed += 1
@@ -356,6 +390,9 @@ class GroundStation:
             return
         if self.tlog is not None:
             self.tlog.write(msg)
+        before = self._vehicle_clock.t
+        if self._vehicle_clock.update(msg) != before:
+            self.vehicle_time_at = now
         if not msg.get_signed():
             self.unsigned_seen += 1
         if kind == "HEARTBEAT" and src[1] != self.target[1]:

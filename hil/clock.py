@@ -2,9 +2,19 @@
 
 ``DeadlineScheduler``: a fixed-rate loop on the monotonic clock. Deadline k is
 ``t0 + k * period`` (no drift accumulates, unlike ``sleep(period)``); the loop sleeps until
-the next deadline. A tick that starts late is run at once and the next deadlines stay where
-they were (the mean rate is kept); after a stall longer than ``max_burst`` periods (and
-0.1 s) the missed deadlines are skipped (counted) instead of run as a burst of stale ticks.
+the next deadline. A tick that starts late (less than one period) is run at once and the next
+deadlines stay where they were. After a stall that let more than ``max_burst`` further
+deadlines pass, one tick is run at once and the other missed deadlines are skipped (counted
+in ``skipped``), so the loop is back on its grid at the next deadline instead of running a
+burst of catch-up ticks on the same stale inputs. ``max_burst=0`` (the default, the
+autopilot's) skips every missed deadline; a very large ``max_burst`` (the plant's) catches
+up every step, so simulation time stays wall time.
+
+Counting (``LoopStats``): a tick's lateness is its start minus the first deadline it serves
+(after a stall: the first missed deadline, so the stall shows in full); an overrun is a tick
+whose lateness plus compute time passed the next deadline; one stall is therefore one
+overrun, one large lateness sample and ``skipped`` missed deadlines, and
+``ticks + skipped_deadlines`` is the number of deadlines that passed.
 
 ``LoopStats``: achieved rate, lateness and compute-time percentiles over the whole run in
 bounded memory (a fixed histogram of 10 µs bins up to 1 s), and overrun counts.
@@ -45,7 +55,7 @@ class LoopStats:
         self.lateness = Histogram()
         self.compute = Histogram()
         self.ticks = 0
-        self.overruns = 0          # ticks whose compute ran past the next deadline
+        self.overruns = 0          # ticks that ended past the next deadline (late + compute)
         self.skipped = 0           # deadlines skipped after a stall
         self.t_first: float | None = None
         self.t_last: float | None = None
@@ -78,11 +88,13 @@ class LoopStats:
 
 
 class DeadlineScheduler:
-    def __init__(self, period: float, t0: float | None = None, max_burst: int = 10) -> None:
+    def __init__(self, period: float, t0: float | None = None, max_burst: int = 0) -> None:
         if not period > 0:
             raise ValueError(f"period must be > 0 s, got {period}")
+        if max_burst < 0:
+            raise ValueError(f"max_burst must be >= 0, got {max_burst}")
         self.period = float(period)
-        self.max_late = max(max_burst * self.period, 0.1)
+        self.max_burst = int(max_burst)
         self.t0 = time.monotonic() if t0 is None else float(t0)
         self.k = 0
         self.stats = LoopStats(self.period)
@@ -98,13 +110,13 @@ class DeadlineScheduler:
         if now < d:
             time.sleep(d - now)
             now = time.monotonic()
-        elif now - d > self.max_late:                    # stalled: skip missed deadlines
-            missed = int((now - d) / self.period)
-            self.stats.skipped += missed
-            self.k += missed
-            d = self.deadline
-        self._start, self._d = now, d
-        return d
+        else:
+            missed = int((now - d) / self.period)        # later deadlines that passed too
+            if missed > self.max_burst:                  # stalled: skip them, run one tick
+                self.stats.skipped += missed
+                self.k += missed
+        self._start, self._d = now, d                    # lateness from the first missed one
+        return self.deadline
 
     def done(self) -> None:
         """Mark the end of the tick's work (for compute time and overruns)."""

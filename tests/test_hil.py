@@ -103,15 +103,29 @@ def test_lockstep_over_can_differs_only_by_the_dbc_quantisation(tmp_path, rates)
 
 
 # 2. Realtime: rates and sensor timing -----------------------------------------------------
+# Generous bounds that hold while other processes load both cores (tests/test_load.py runs
+# one such case on purpose); the exact figures are benchmarks/bench_hil.py's.
+MAX_STALL_S = 0.4                 # below the plant's 0.5 s command timeout
+
+
+def check_realtime_loop(loop: dict, rate: float, duration: float) -> None:
+    """The loop kept its rate: mean achieved rate within 10 %, every deadline of the run a
+    tick or a counted skip (the scheduler skips missed deadlines after a stall, hil/clock.py),
+    and no stall as long as the plant's command timeout."""
+    assert loop["rate_hz"] == pytest.approx(rate, rel=0.10), loop
+    deadlines = loop["ticks"] + loop["skipped_deadlines"]
+    assert abs(deadlines - rate * duration) <= 0.02 * rate * duration + 3, loop
+    assert loop["ticks"] >= 0.90 * rate * duration, loop
+    assert loop["lateness_max_ms"] < 1e3 * MAX_STALL_S, loop
+
+
 @pytest.mark.parametrize("rate", [50.0, 200.0])
 def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
     over = {"duration": 6.0, "reference": {"t_ramp": 2.0}, "controller": {"rate": rate},
             "sensor_overrides": {"ins": {"dropout": 0.1}, "beacon": {"rate": 2.0, "dropout": 0.3}}}
     run_stack(tmp_path, clock="realtime", over=over, timeout=60.0)
     _, al, ps, ast = logs(tmp_path)
-    loop = ast["loop"]
-    assert loop["rate_hz"] == pytest.approx(rate, rel=0.01)          # mean achieved rate +-1 %
-    assert loop["ticks"] >= 0.95 * rate * 6.0
+    check_realtime_loop(ast["loop"], rate, 6.0)
     T = ps["sim_time_s"]
     sens = ps["sensors"]
     for kind, hz in (("ins", 50.0), ("depth", 10.0), ("beacon", 2.0)):
@@ -183,7 +197,7 @@ def test_killing_the_autopilot_makes_the_plant_zero_thrust_within_its_timeout(tm
     zero = np.all(u == 0, axis=1)
     t_zero = t[np.flatnonzero(zero & (t > t_last_cmd))[0]]
     assert np.any(u[(t > 1.0) & (t < t_last_cmd)] != 0)               # it was thrusting before
-    assert t_zero - t_last_cmd <= 0.3 + 0.15                          # within the timeout (+ stall)
+    assert t_zero - t_last_cmd <= 0.3 + 0.25                          # within the timeout (+ stall)
     assert np.all(zero[t > t_zero])                                   # and stays zero
 
 

@@ -36,28 +36,52 @@ def test_loop_stats_rate_and_overruns():
     assert s["rate_hz"] == pytest.approx(100.0) and s["overruns"] == 1 and s["ticks"] == 101
 
 
-def test_deadline_scheduler_keeps_the_mean_rate_without_drift():
-    sch = DeadlineScheduler(0.005)
-    t0 = time.monotonic()
-    for k in range(200):
+def _run_ticks(sch: DeadlineScheduler, n: int, work: dict[int, float]) -> list[float]:
+    """n ticks of ``sch``; tick i sleeps ``work.get(i, 0)`` s; returns each tick's start."""
+    starts = []
+    for i in range(n):
         sch.wait()
-        if k == 100:
-            time.sleep(0.012)                     # a late tick: the next ones catch up
+        starts.append(time.monotonic())
+        if i in work:
+            time.sleep(work[i])
         sch.done()
-    span = time.monotonic() - t0
-    assert span == pytest.approx(200 * 0.005, abs=0.03)
-    assert sch.stats.summary()["skipped_deadlines"] == 0
-    assert sch.stats.overruns >= 1
+    return starts
 
 
-def test_deadline_scheduler_skips_deadlines_after_a_long_stall():
+def test_deadline_scheduler_keeps_the_mean_rate_without_drift():
+    """A tick less than a period late is run at once and the grid is kept: no drift, every
+    deadline passed is a tick or a counted skip (a scheduling hiccup of this loaded machine
+    may skip one; nothing is lost without being counted)."""
     sch = DeadlineScheduler(0.01)
-    sch.wait()
-    sch.done()
-    time.sleep(0.3)                               # 30 periods: a stall, not a late tick
-    sch.wait()
-    sch.done()
-    assert sch.stats.skipped >= 25
+    t0 = sch.t0
+    starts = _run_ticks(sch, 200, {100: 0.014})          # tick 101 starts ~4 ms late
+    st = sch.stats
+    assert sch.k == st.ticks + st.skipped and st.ticks == 200
+    assert 0.0 <= starts[-1] - (t0 + (sch.k - 1) * 0.01) < 0.05      # on the grid at the end
+    assert st.skipped <= 5 and st.overruns >= 1
+    assert st.lateness.max >= 0.003
+
+
+def test_deadline_scheduler_skips_missed_deadlines_after_a_stall_instead_of_a_burst():
+    sch = DeadlineScheduler(0.01)
+    starts = _run_ticks(sch, 6, {2: 0.3})                # a 0.3 s stall: 30 periods
+    st = sch.stats
+    assert 25 <= st.skipped <= 31
+    assert sch.k == st.ticks + st.skipped
+    assert st.lateness.max >= 0.28                        # the stall counted in full, once
+    # after the stall one tick runs at once, then the loop is back on its grid: no burst
+    gaps = np.diff(starts[3:])
+    assert np.all(gaps > 0.004), gaps
+
+
+def test_deadline_scheduler_with_max_burst_catches_up_every_step():
+    """The plant's setting: every missed step is run (simulation time stays wall time)."""
+    sch = DeadlineScheduler(0.01, max_burst=10 ** 9)
+    starts = _run_ticks(sch, 12, {2: 0.05})               # 5 periods missed
+    assert sch.stats.skipped == 0 and sch.k == 12
+    assert np.diff(starts[3:7]).min() < 0.004             # run back to back
+    with pytest.raises(ValueError, match="max_burst"):
+        DeadlineScheduler(0.01, max_burst=-1)
 
 
 def test_chunked_log_round_trip_and_bounded_memory(tmp_path):
