@@ -326,9 +326,9 @@ def test_a_peer_that_is_also_a_client_gets_each_message_once():
         peer.wait("HEARTBEAT", lambda m: True, 5.0, "to the peer")
         conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)  # a client
         deadline = time.monotonic() + 5.0
-        while not vt.v._clients and time.monotonic() < deadline:
+        while not vt.v.clients() and time.monotonic() < deadline:
             time.sleep(0.02)
-        assert vt.v._clients, "the vehicle did not hear the peer"
+        assert vt.v.clients(), "the vehicle did not hear the peer"
         seqs = []
         t_end = time.monotonic() + 1.0
         while time.monotonic() < t_end:

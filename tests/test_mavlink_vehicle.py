@@ -742,8 +742,11 @@ def test_poll_reads_a_bounded_number_and_does_not_block():
         v.close()
 
 
-def test_only_loopback_and_udpin():
+def test_only_loopback_udpin_and_udpout():
     for url in ("udpin:0.0.0.0:14555", "udpbcast:127.255.255.255:14555",
-                "udpout:127.0.0.1:14555", "tcp:127.0.0.1:5760"):
+                "udpout:10.1.2.3:14550", "udpout:127.0.0.1:0", "tcp:127.0.0.1:5760"):
         with pytest.raises(ValueError):
             MavlinkVehicle(MavlinkConfig(ORIGIN, url=url))
+    with pytest.raises(ValueError):                       # any link, not only the first
+        MavlinkVehicle(MavlinkConfig(ORIGIN, url="udpin:127.0.0.1:0",
+                                     links=("udpout:192.168.1.10:14550",)))

@@ -1,10 +1,18 @@
 """The vehicle side of MAVLink 2 (common dialect), called from the autopilot's control loop.
 
 ``MavlinkVehicle.poll(now, state)`` is the only entry point of the loop. It never blocks and
-never sleeps: it reads at most ``max_rx_per_poll`` waiting datagrams from a non-blocking UDP
-socket, handles them, runs the mission-protocol timers and the failsafes, and sends the
-telemetry that is due (each stream on its own interval, HEARTBEAT at 1 Hz). Sends are
+never sleeps: it reads at most ``max_rx_per_poll`` waiting datagrams from each link's
+non-blocking UDP socket, handles them, runs the mission-protocol timers and the failsafes, and
+sends the telemetry that is due (each stream on its own interval, HEARTBEAT at 1 Hz). Sends are
 non-blocking too; a send error is counted, never raised.
+
+- Links (``links.py``): ``url`` and then ``links`` (and ``peers``, as udpout links), each
+  ``udpin:HOST:PORT`` (a station sends to it) or ``udpout:HOST:PORT`` (the vehicle sends to a
+  station listening there). Every link gets the telemetry and the heartbeats; a reply (COMMAND_ACK,
+  mission transfer, PARAM_VALUE of a read, ...) goes back on the link and to the address the
+  request came from; state changes (MISSION_CURRENT, STATUSTEXT, an accepted PARAM_SET, ...)
+  go to every link. Each link packs with its own sequence counter and signs with its own link
+  id (its index), so a station never sees a gap made by traffic on another link.
 
 - Identity: MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_GENERIC, ArduSub's custom_mode numbers
   (``interface.MODES``). system_status: BOOT before the first state, STANDBY disarmed, ACTIVE
@@ -19,22 +27,23 @@ non-blocking too; a send error is counted, never raised.
   SAFETY_ARMED bit of base_mode never arms (ArduPilot does the same).
 - Datagrams are parsed one at a time with a reset parser, so a truncated or random datagram
   cannot swallow the next one; everything malformed is counted in ``counters``.
-- Signing (MAVLink 2, pymavlink's): with a key, every message is signed, and only the
-  read-only messages in ``UNSIGNED_OK`` are accepted unsigned; commands, mode changes, mission
-  and parameter writes and guided targets must carry a good signature, others are dropped and
-  counted (``signing_rejected``, ``bad_signature``). Telemetry is readable without the key.
+- Signing (MAVLink 2, ``signing.py``): with a key, every message is signed, and only the
+  read-only messages in ``UNSIGNED_OK`` are accepted unsigned, on every link; commands, mode
+  changes, mission and parameter writes and guided targets must carry a good signature, others
+  are dropped and counted (``signing_rejected`` unsigned, ``bad_signature`` wrong key,
+  ``replayed`` timestamp not after its stream's last, ``stale_stream`` a new stream more than
+  a minute behind). The signature is verified before any stream state is recorded, so a forged
+  packet cannot lock a station out. Telemetry is readable without the key.
 
-Replies to a request go to the address it came from; telemetry and events go to every client
-heard in the last ``client_timeout`` s (and to the configured ``peers``).
+On a udpin link, telemetry and events go to every client heard in the last
+``client_timeout`` s.
 """
 from __future__ import annotations
 
 import collections
-import ipaddress
 import math
 import os
 import secrets
-import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +51,6 @@ from typing import Callable
 
 import numpy as np
 import pymap3d
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from vehicle.mission import MissionItem, Origin
@@ -51,6 +59,8 @@ from . import mission_protocol as mp
 from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_CONTINUE, FS_SURFACE,
                         MODE_NAMES, MODES, GuidedTarget, ParamSpec, ParamTable, VehicleCommands,
                         VehicleState)
+from .links import Link, parse_link_url
+from .signing import SigningGuard, signing_timestamp
 
 RHO_SEAWATER = 1025.0        # kg/m^3
 G0 = 9.80665                 # m/s^2
@@ -132,11 +142,6 @@ def write_signing_key(path: str | Path) -> bytes:
     return key
 
 
-def signing_timestamp(unix_s: float) -> int:
-    """MAVLink 2 signing time: 10 µs units since 2015-01-01."""
-    return int(max(unix_s - 1420070400, 0) * 100_000)
-
-
 def rotation_zyx(phi: float, theta: float, psi: float) -> np.ndarray:
     """R(Θ) of Fossen: body -> NED for ZYX Euler angles."""
     cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
@@ -168,21 +173,15 @@ def _clip_int(x: float, lo: int, hi: int) -> int:
     return int(min(max(round(x), lo), hi))
 
 
-def _is_loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return host == "localhost"
-
-
 @dataclass
 class MavlinkConfig:
     origin: Origin
-    url: str = "udpin:127.0.0.1:14555"     # udpin:HOST:PORT (port 0: any free port)
+    url: str = "udpin:127.0.0.1:14555"     # the first link (udpin port 0: any free port)
     sysid: int = 1
     compid: int = mav.MAV_COMP_ID_AUTOPILOT1
-    allow_remote: bool = False             # listen on a non-loopback address
-    peers: tuple[tuple[str, int], ...] = ()   # addresses always sent telemetry
+    allow_remote: bool = False             # links on non-loopback addresses
+    links: tuple[str, ...] = ()            # more links: udpin:HOST:PORT, udpout:HOST:PORT
+    peers: tuple[tuple[str, int], ...] = ()   # (host, port): each a udpout link (as links)
     signing_key: bytes | None = None       # 32 bytes (load_signing_key)
     max_rx_per_poll: int = 50
     max_params_per_poll: int = 10
@@ -194,6 +193,14 @@ class MavlinkConfig:
     mission_retry_s: float = 0.5
     mission_max_tries: int = 5
     flight_sw_version: int = 0x00010000
+
+
+@dataclass(frozen=True)
+class Via:
+    """Where a request came from: the link (its index) and the sender's address."""
+
+    link: int
+    addr: tuple[str, int]
 
 
 class _Stream:
@@ -220,23 +227,12 @@ class MavlinkVehicle:
         self.commands = VehicleCommands()
         self.state: VehicleState | None = None
         self.counters: collections.Counter[str] = collections.Counter()
-        self._conn = self._open(config)
-        self.sock: socket.socket = self._conn.port
-        self.port: int = self.sock.getsockname()[1]
-        self._mav = mav.MAVLink(self, srcSystem=config.sysid, srcComponent=config.compid)
-        self._mav.robust_parsing = True
+        self.guard: SigningGuard | None = None
         if config.signing_key is not None:
-            if len(config.signing_key) != 32:
-                raise ValueError("signing key must be 32 bytes")
-            sg = self._mav.signing
-            sg.secret_key = bytes(config.signing_key)
-            sg.sign_outgoing = True
-            sg.allow_unsigned_callback = self._allow_unsigned
-            sg.link_id = 0
-            sg.timestamp = signing_timestamp(wall_clock())
-        self._dest = None
-        self._clients: dict[tuple, float] = {}
-        self._peers = [(socket.gethostbyname(h), p) for h, p in config.peers]
+            self.guard = SigningGuard(config.signing_key, UNSIGNED_OK, self.counters,
+                                      signing_timestamp(wall_clock()))
+        self.links: list[Link] = self._open(config, self.guard, self.counters)
+        self.port: int = self.links[0].port          # the first link's (tests, logs)
         self._streams = {n: _Stream(n, mid, config.stream_rates.get(n, rate))
                          for n, (mid, rate) in STREAMS.items()}
         self._texts: collections.deque = collections.deque(maxlen=100)
@@ -278,20 +274,31 @@ class MavlinkVehicle:
             "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target,
         }
 
-    # ---- socket -----------------------------------------------------------------------------
+    # ---- links ------------------------------------------------------------------------------
     @staticmethod
-    def _open(cfg: MavlinkConfig):
-        kind, _, rest = cfg.url.partition(":")
-        host, _, port = rest.rpartition(":")
-        if kind != "udpin" or not host or not port.isdigit():
-            raise ValueError(f"url {cfg.url!r}: expected udpin:HOST:PORT")
-        if not cfg.allow_remote and not _is_loopback(host):
-            raise ValueError(f"url {cfg.url!r}: not a loopback address (set allow_remote)")
-        return mavutil.mavlink_connection(cfg.url, source_system=cfg.sysid,
-                                          source_component=cfg.compid)
+    def link_urls(cfg: MavlinkConfig) -> list[str]:
+        """Every link's URL: ``url``, then ``links``, then each peer as a udpout link."""
+        return [cfg.url, *cfg.links, *(f"udpout:{h}:{p}" for h, p in cfg.peers)]
+
+    @classmethod
+    def _open(cls, cfg: MavlinkConfig, guard: SigningGuard | None, totals) -> list[Link]:
+        """All addresses are checked before any socket is opened (ValueError, one line)."""
+        addrs = [parse_link_url(u, cfg.allow_remote) for u in cls.link_urls(cfg)]
+        if len(addrs) > 255:
+            raise ValueError("at most 255 MAVLink links (one signing link id each)")
+        links: list[Link] = []
+        try:
+            for i, a in enumerate(addrs):
+                links.append(Link(i, a, cfg.sysid, cfg.compid, guard, totals))
+        except OSError as exc:
+            for ln in links:
+                ln.close()
+            raise ValueError(f"{addrs[len(links)].url!r}: {exc.strerror or exc}") from None
+        return links
 
     def close(self) -> None:
-        self._conn.close()
+        for ln in self.links:
+            ln.close()
 
     def __enter__(self) -> "MavlinkVehicle":
         return self
@@ -299,27 +306,18 @@ class MavlinkVehicle:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def write(self, buf: bytes) -> None:
-        """Called by pymavlink's send(): to one address, or to every client and peer."""
-        if self._dest is not None:
-            targets = (self._dest,)
-        else:
-            targets = dict.fromkeys((*self._clients, *self._peers))   # each address once
-        for addr in targets:
-            try:
-                self.sock.sendto(buf, addr)
-                self.counters["tx"] += 1
-            except OSError:
-                self.counters["tx_errors"] += 1
+    def _send(self, msg, to: Via | None = None) -> None:
+        """To the link and address a request came from, or (``to`` None) on every link."""
+        if to is not None:
+            self.links[to.link].send(msg, to.addr)
+            return
+        for ln in self.links:
+            ln.send(msg)
 
-    def _send(self, msg, addr=None) -> None:
-        self._dest = addr
-        try:
-            self._mav.send(msg)
-        except Exception:                                   # a value that does not pack
-            self.counters["tx_errors"] += 1
-        finally:
-            self._dest = None
+    def clients(self) -> list[tuple[str, tuple[str, int]]]:
+        """(link URL, address) of every station heard recently on a udpin link, and the
+        destination of every udpout link that has been heard from."""
+        return [(ln.url, a) for ln in self.links for a in ln.clients]
 
     # ---- the control-loop entry -------------------------------------------------------------
     def poll(self, now: float, state: VehicleState | None = None) -> None:
@@ -333,17 +331,18 @@ class MavlinkVehicle:
             for i, st in enumerate(self._streams.values()):   # spread the streams over ticks
                 st.due = now + (0.0 if st.name == "HEARTBEAT" else 0.013 * i)
         self._now = now
-        for i in range(self.cfg.max_rx_per_poll):
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                self.counters["rx_errors"] += 1
-                break
-            self._on_datagram(now, data, addr)
-        else:
-            self.counters["rx_budget_hits"] += 1            # more may be waiting: next tick
+        if self.guard is not None:                           # the local signing timestamp
+            self.guard.advance(signing_timestamp(self.wall_clock()))
+            for ln in self.links:
+                ln.mav.sync_timestamp()
+        for ln in self.links:
+            for _ in range(self.cfg.max_rx_per_poll):
+                got = ln.recv()
+                if got is None:
+                    break
+                self._on_datagram(now, ln, *got)
+            else:
+                self.counters["rx_budget_hits"] += 1        # more may be waiting: next tick
         self._expire(now)
         up = self.uploader.active
         if up is not None:
@@ -358,12 +357,11 @@ class MavlinkVehicle:
         """Queue an event for the ground station (STATUSTEXT; long texts are chunked)."""
         self._texts.append((severity, text))
 
-    def stats(self) -> dict[str, int]:
-        """Counters (received, malformed, refused by signing, sent, errors, ...)."""
-        out = dict(self.counters)
-        sg = self._mav.signing
-        if sg.secret_key is not None:
-            out.update(bad_signature=sg.badsig_count, good_signature=sg.goodsig_count)
+    def stats(self) -> dict:
+        """Counters (received, malformed, refused by signing, sent, errors, ...), and each
+        link's own under ``links``."""
+        out: dict = dict(self.counters)
+        out["links"] = [ln.stats() for ln in self.links]
         out["mission_upload_abandoned"] = self.uploader.n_abandoned
         out["mission_upload_rejected"] = self.uploader.n_rejected
         return out
@@ -372,20 +370,18 @@ class MavlinkVehicle:
         return self._streams[name].interval
 
     # ---- receiving --------------------------------------------------------------------------
-    def _on_datagram(self, now: float, data: bytes, addr) -> None:
+    def _on_datagram(self, now: float, link: Link, data: bytes, addr) -> None:
         self.counters["rx_datagrams"] += 1
-        m = self._mav
-        m.buf, m.buf_index, m.have_prefix_error = bytearray(), 0, False   # one datagram each
-        m.expected_length = mav.HEADER_LEN_V1 + 2
+        link.counters["rx_datagrams"] += 1
         try:
-            msgs = m.parse_buffer(data) or []
+            msgs = link.parse(data)                          # one datagram each
         except Exception:
             self.counters["bad_data"] += 1
             return
         for msg in msgs:
             kind = msg.get_type()
             if kind == "BAD_DATA":
-                if "signature" not in getattr(msg, "reason", ""):   # those: _allow_unsigned
+                if "signature" not in getattr(msg, "reason", ""):   # those: the guard
                     self.counters["bad_data"] += 1
                 continue
             if kind == "UNKNOWN" or kind.startswith("UNKNOWN_"):
@@ -395,7 +391,7 @@ class MavlinkVehicle:
                 self.counters["own_echo"] += 1
                 continue
             self.counters["rx_msgs"] += 1
-            self._clients[addr] = now
+            link.clients[addr] = now
             h = self._handlers.get(kind)
             if h is None:
                 self.counters["unhandled_msgs"] += 1
@@ -407,22 +403,15 @@ class MavlinkVehicle:
                 self.counters["not_for_us"] += 1
                 continue
             try:
-                h(msg, addr)
+                h(msg, Via(link.index, addr))
             except Exception as exc:                         # never into the control loop
                 self.counters["handler_errors"] += 1
                 self.report(f"internal error on {kind}: {type(exc).__name__}",
                             mav.MAV_SEVERITY_ERROR)
 
-    def _allow_unsigned(self, _mav, msg_id: int) -> bool:
-        if msg_id in UNSIGNED_OK:
-            return True
-        self.counters["signing_rejected"] += 1
-        return False
-
     def _expire(self, now: float) -> None:
-        old = [a for a, t in self._clients.items() if now - t > self.cfg.client_timeout]
-        for a in old:
-            del self._clients[a]
+        for ln in self.links:
+            ln.expire(now, self.cfg.client_timeout)
         for key in [k for k, (t, _) in self._downloads.items() if now - t > 10.0]:
             del self._downloads[key]
 
@@ -431,19 +420,19 @@ class MavlinkVehicle:
         return msg.get_srcSystem(), msg.get_srcComponent()
 
     # ---- heartbeat, time --------------------------------------------------------------------
-    def _on_heartbeat(self, msg, addr) -> None:
+    def _on_heartbeat(self, msg, via) -> None:
         if msg.type == mav.MAV_TYPE_GCS:
             self._last_gcs_hb = self._now
 
-    def _on_timesync(self, msg, addr) -> None:
+    def _on_timesync(self, msg, via) -> None:
         if msg.tc1 == 0:                                     # a request: answer with our time
-            self._send(mav.MAVLink_timesync_message(int(self._now * 1e9), msg.ts1), addr)
+            self._send(mav.MAVLink_timesync_message(int(self._now * 1e9), msg.ts1), via)
 
     def _boot_ms(self) -> int:
         return int((self._now - (self._t_boot or 0.0)) * 1000) & 0xFFFFFFFF
 
     # ---- commands ---------------------------------------------------------------------------
-    def _on_command(self, msg, addr) -> None:
+    def _on_command(self, msg, via) -> None:
         if msg.get_type() == "COMMAND_INT":
             p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
         else:
@@ -455,18 +444,18 @@ class MavlinkVehicle:
             result = mav.MAV_RESULT_UNSUPPORTED
             self.counters["unsupported_commands"] += 1
         else:
-            result, after = h(p, addr)
+            result, after = h(p, via)
         sysid, compid = self._src(msg)
         self._send(mav.MAVLink_command_ack_message(msg.command, result, 0, 0, sysid, compid),
-                   addr)
+                   via)
         for m in after:
-            self._send(m, addr)
+            self._send(m, via)
 
-    def _on_set_mode(self, msg, addr) -> None:
+    def _on_set_mode(self, msg, via) -> None:
         result = self._set_mode(msg.base_mode, msg.custom_mode, 0)
         sysid, compid = self._src(msg)
         self._send(mav.MAVLink_command_ack_message(mav.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
-                                                   sysid, compid), addr)
+                                                   sysid, compid), via)
 
     def _prearm_failures(self) -> list[str]:
         s = self.state
@@ -479,7 +468,7 @@ class MavlinkVehicle:
         out += [f"no {k}" for k in self.cfg.prearm_sensors if not alive.get(k, False)]
         return out
 
-    def _cmd_arm(self, p, addr):
+    def _cmd_arm(self, p, via):
         if p[0] == 0.0:
             if self.commands.armed:
                 self.commands.armed = False
@@ -535,10 +524,10 @@ class MavlinkVehicle:
             if mode == MODES["AUTO"] and self.commands.armed:
                 self._mission_started = True
 
-    def _cmd_set_mode(self, p, addr):
+    def _cmd_set_mode(self, p, via):
         return self._set_mode(p[0], p[1], p[2]), []
 
-    def _cmd_mission_start(self, p, addr):
+    def _cmd_mission_start(self, p, via):
         n = len(self.commands.mission)
         if n == 0:
             self.report("mission start refused: no mission", mav.MAV_SEVERITY_WARNING)
@@ -552,14 +541,14 @@ class MavlinkVehicle:
         self._mission_started = True
         return mav.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_rtl(self, p, addr):
+    def _cmd_rtl(self, p, via):
         self._enter_mode(MODES["SURFACE"])
         return mav.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_request_version(self, p, addr):
+    def _cmd_request_version(self, p, via):
         return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
 
-    def _cmd_request_message(self, p, addr):
+    def _cmd_request_message(self, p, via):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
         if mid == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
@@ -571,11 +560,11 @@ class MavlinkVehicle:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []        # no state yet
         return mav.MAV_RESULT_ACCEPTED, msgs
 
-    def _cmd_get_home(self, p, addr):
+    def _cmd_get_home(self, p, via):
         """MAV_CMD_GET_HOME_POSITION (deprecated): as REQUEST_MESSAGE(HOME_POSITION)."""
-        return self._cmd_request_message([float(mav.MAVLINK_MSG_ID_HOME_POSITION)] + list(p[1:]), addr)
+        return self._cmd_request_message([float(mav.MAVLINK_MSG_ID_HOME_POSITION)] + list(p[1:]), via)
 
-    def _cmd_set_interval(self, p, addr):
+    def _cmd_set_interval(self, p, via):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
         name = STREAM_BY_ID.get(mid)
         if name is None or not math.isfinite(p[1]) or p[1] < -1:
@@ -590,7 +579,7 @@ class MavlinkVehicle:
         st.due = self._now
         return mav.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_get_interval(self, p, addr):
+    def _cmd_get_interval(self, p, via):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
         name = STREAM_BY_ID.get(mid)
         if name is None:
@@ -599,7 +588,7 @@ class MavlinkVehicle:
         return mav.MAV_RESULT_ACCEPTED, [mav.MAVLink_message_interval_message(
             mid, -1 if iv is None else int(round(iv * 1e6)))]
 
-    def _cmd_set_current(self, p, addr):
+    def _cmd_set_current(self, p, via):
         seq = p[0]
         if not (math.isfinite(seq) and seq == int(seq)
                 and 0 <= seq < len(self.commands.mission)):
@@ -614,7 +603,7 @@ class MavlinkVehicle:
             c.sysid, [0] * 18)
 
     # ---- guided -----------------------------------------------------------------------------
-    def _on_position_target(self, msg, addr) -> None:
+    def _on_position_target(self, msg, via) -> None:
         if msg.coordinate_frame != mav.MAV_FRAME_LOCAL_NED or msg.type_mask & 0b111:
             self.counters["guided_rejected"] += 1
             return
@@ -630,11 +619,11 @@ class MavlinkVehicle:
         self.commands.guided_target = GuidedTarget(*xyz, yaw, self._now)
 
     # ---- mission ----------------------------------------------------------------------------
-    def _upload_result(self, r: mp.UploadResult, addr) -> None:
+    def _upload_result(self, r: mp.UploadResult, via) -> None:
         if r.mission is not None:                 # before the ACK: the GCS may act on it
             self._replace_mission(r.mission)
         for m in r.send:
-            self._send(m, addr)
+            self._send(m, via)
         if r.text:
             self.report(r.text, mav.MAV_SEVERITY_WARNING)
 
@@ -654,21 +643,21 @@ class MavlinkVehicle:
         self.commands.current_version += 1
         self._send(self._mission_current(seq))
 
-    def _on_mission_count(self, msg, addr) -> None:
+    def _on_mission_count(self, msg, via) -> None:
         src = self._src(msg)
         if msg.mission_type != mav.MAV_MISSION_TYPE_MISSION:
-            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), addr)
+            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), via)
             return
-        self._upload_result(self.uploader.on_count(self._now, src, addr, msg.count), addr)
+        self._upload_result(self.uploader.on_count(self._now, src, via, msg.count), via)
 
-    def _on_mission_item(self, msg, addr) -> None:
+    def _on_mission_item(self, msg, via) -> None:
         if msg.mission_type != mav.MAV_MISSION_TYPE_MISSION:
             return
         item = (mp.item_from_int(msg) if msg.get_type() == "MISSION_ITEM_INT"
                 else mp.item_from_float(msg))
-        self._upload_result(self.uploader.on_item(self._now, self._src(msg), item), addr)
+        self._upload_result(self.uploader.on_item(self._now, self._src(msg), item), via)
 
-    def _on_mission_ack(self, msg, addr) -> None:
+    def _on_mission_ack(self, msg, via) -> None:
         # the end of a download, or a GCS cancelling its own upload
         src = self._src(msg)
         self._downloads.pop(src, None)
@@ -676,38 +665,38 @@ class MavlinkVehicle:
             self.report("mission upload cancelled by the GCS; old mission kept",
                         mav.MAV_SEVERITY_WARNING)
 
-    def _on_request_list(self, msg, addr) -> None:
+    def _on_request_list(self, msg, via) -> None:
         src = self._src(msg)
         if msg.mission_type != mav.MAV_MISSION_TYPE_MISSION:
-            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), addr)
+            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), via)
             return
         snap = self.commands.mission
         self._downloads[src] = (self._now, snap)
         self._send(mav.MAVLink_mission_count_message(src[0], src[1], len(snap),
-                                                     mav.MAV_MISSION_TYPE_MISSION), addr)
+                                                     mav.MAV_MISSION_TYPE_MISSION), via)
 
-    def _on_mission_request(self, msg, addr) -> None:
+    def _on_mission_request(self, msg, via) -> None:
         src = self._src(msg)
         if msg.mission_type != mav.MAV_MISSION_TYPE_MISSION:
-            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), addr)
+            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), via)
             return
         t, snap = self._downloads.get(src, (self._now, self.commands.mission))
         self._downloads[src] = (self._now, snap)
         if not 0 <= msg.seq < len(snap):
-            self._send(mp.ack(src, mav.MAV_MISSION_INVALID_SEQUENCE), addr)
+            self._send(mp.ack(src, mav.MAV_MISSION_INVALID_SEQUENCE), via)
             return
-        self._send(mp.item_int_message(snap[msg.seq], src), addr)
+        self._send(mp.item_int_message(snap[msg.seq], src), via)
 
-    def _on_clear_all(self, msg, addr) -> None:
+    def _on_clear_all(self, msg, via) -> None:
         src = self._src(msg)
         if msg.mission_type not in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_ALL):
-            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), addr)
+            self._send(mp.ack(src, mav.MAV_MISSION_UNSUPPORTED, msg.mission_type), via)
             return
         self.uploader.cancel()
         self._replace_mission(())
-        self._send(mp.ack(src, mav.MAV_MISSION_ACCEPTED, msg.mission_type), addr)
+        self._send(mp.ack(src, mav.MAV_MISSION_ACCEPTED, msg.mission_type), via)
 
-    def _on_set_current(self, msg, addr) -> None:
+    def _on_set_current(self, msg, via) -> None:
         if 0 <= msg.seq < len(self.commands.mission):
             self._set_current(msg.seq)
         else:
@@ -730,20 +719,20 @@ class MavlinkVehicle:
                                                mav.MAV_PARAM_TYPE_REAL32, len(self.params),
                                                self.params.index(name))
 
-    def _on_param_list(self, msg, addr) -> None:
+    def _on_param_list(self, msg, via) -> None:
         self._param_queue = collections.deque(
-            [q for q in self._param_queue if q[0] != addr])
-        self._param_queue.extend((addr, n) for n in self.params.names())
+            [q for q in self._param_queue if q[0] != via])
+        self._param_queue.extend((via, n) for n in self.params.names())
 
-    def _on_param_read(self, msg, addr) -> None:
+    def _on_param_read(self, msg, via) -> None:
         name = self.params.name_at(msg.param_index) if msg.param_index >= 0 else msg.param_id
         if name is None or name not in self.params:
             self.report(f"unknown parameter {msg.param_id or msg.param_index}",
                         mav.MAV_SEVERITY_WARNING)
             return
-        self._send(self._param_value(name), addr)
+        self._send(self._param_value(name), via)
 
-    def _on_param_set(self, msg, addr) -> None:
+    def _on_param_set(self, msg, via) -> None:
         name = msg.param_id
         if name not in self.params:
             self.report(f"unknown parameter {name}", mav.MAV_SEVERITY_WARNING)
@@ -758,12 +747,12 @@ class MavlinkVehicle:
                         if msg.param_type == mav.MAV_PARAM_TYPE_REAL32 else
                         f"{name}: only MAV_PARAM_TYPE_REAL32 is accepted",
                         mav.MAV_SEVERITY_WARNING)
-            self._send(self._param_value(name), addr)           # the unchanged value
+            self._send(self._param_value(name), via)           # the unchanged value
 
     def _send_params(self) -> None:
         for _ in range(min(self.cfg.max_params_per_poll, len(self._param_queue))):
-            addr, name = self._param_queue.popleft()
-            self._send(self._param_value(name), addr)
+            via, name = self._param_queue.popleft()
+            self._send(self._param_value(name), via)
 
     # ---- failsafes --------------------------------------------------------------------------
     def _failsafe_conditions(self, now: float) -> dict[str, bool]:
@@ -864,7 +853,8 @@ class MavlinkVehicle:
         return mav.MAVLink_sys_status_message(
             SENSOR_BITS, SENSOR_BITS, self._health(), 0, 0xFFFF, -1, -1, 0,
             min(n["bad_data"], 0xFFFF), min(n["signing_rejected"], 0xFFFF),
-            min(n["handler_errors"], 0xFFFF), min(n["tx_errors"], 0xFFFF), 0)
+            min(n["handler_errors"], 0xFFFF), min(n["tx_errors"], 0xFFFF),
+            min(n["bad_signature"] + n["replayed"] + n["stale_stream"], 0xFFFF))
 
     def _mission_current(self, seq: int | None = None):
         c, s = self.commands, self.state
