@@ -70,7 +70,10 @@ class AutopilotProcess:
             eta0, _ = launch_pose(sc)
             self.bridge = MavlinkBridge(self.ap, MavlinkVehicle(mavlink, MavlinkBridge.params()),
                                         mavlink.origin, eta0[:3])
-            log_event("autopilot", f"MAVLink on udp 127.0.0.1:{self.bridge.mav.port}; controller "
+            links = ", ".join(f"{a.host}:{ln.port}" if a.kind == "udpin" else
+                              f"udpout {a.host}:{a.port} (from :{ln.port})"
+                              for ln in self.bridge.mav.links for a in (ln.address,))
+            log_event("autopilot", f"MAVLink on udp {links}; controller "
                       f"{sc.controller.string('type')}, observer {sc.observer.string('type')}")
             self.bridge.mav.report(f"AUV autopilot: {sc.controller.string('type')} on the "
                                    f"{sc.observer.string('type')} observer")
@@ -218,7 +221,8 @@ class AutopilotProcess:
                 self._check_sensors(now, self.t_tick)   # (reported; no command is due)
                 continue
             tick = pending[0]
-            need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon}
+            need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon,
+                    "gnss": tick.n_gnss}
             if any(self.seen[k] < n for k, n in need.items()):
                 if tick.tick != self._waited:
                     self._waited = tick.tick
@@ -285,14 +289,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lockstep-wait", type=float, default=0.5,
                     help="lockstep: s to wait for the samples a tick counts before stepping "
                          "without them (they were lost; default 0.5)")
-    ap.add_argument("--mavlink", default=None, metavar="udpin:127.0.0.1:PORT",
-                    help="serve MAVLink there; the vehicle then starts disarmed and waits for a "
-                         "ground station (mission upload, arm, AUTO)")
+    ap.add_argument("--mavlink", action="append", default=[], metavar="URL",
+                    help="a MAVLink link, repeatable: udpin:127.0.0.1:PORT (a ground station "
+                         "sends to it) or udpout:127.0.0.1:PORT (sent to a ground station "
+                         "listening there, e.g. QGroundControl or mavproxy.py "
+                         "--master=udpin:...); every link gets telemetry, replies go to the "
+                         "link asked on; the vehicle then starts disarmed and waits for a "
+                         "ground station")
+    ap.add_argument("--allow-remote", action="store_true",
+                    help="allow --mavlink links on non-loopback addresses (default: loopback only)")
     ap.add_argument("--origin", default="41.1780,-8.5980,0",
                     help="LAT,LON[,ALT] of the NED origin for MAVLink positions and missions")
     ap.add_argument("--mavlink-peer", action="append", default=[], metavar="127.0.0.1:PORT",
-                    help="also send telemetry there (a ground station that listens, e.g. "
-                         "mavproxy.py --master=udpin:127.0.0.1:PORT); repeatable")
+                    help="the same as --mavlink udpout:127.0.0.1:PORT; repeatable")
     ap.add_argument("--mavlink-key", type=Path, default=None,
                     help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
@@ -309,19 +318,25 @@ def main(argv: list[str] | None = None) -> int:
               "controller.rate sets the ticks", file=sys.stderr)
         return 2
     mav_cfg = None
-    if args.mavlink:
+    if args.mavlink or args.mavlink_peer:
         from vehicle.mission import Origin
 
+        from .mavlink.links import parse_link_url
         from .mavlink.vehicle import MavlinkConfig, load_signing_key
+        urls = [*args.mavlink, *(f"udpout:{x}" for x in args.mavlink_peer)]
+        try:
+            for u in urls:
+                parse_link_url(u, args.allow_remote)
+        except ValueError as exc:
+            print(f"autopilot: --mavlink {exc}", file=sys.stderr)
+            return 2
         try:
             parts = [float(x) for x in args.origin.split(",")]
             if len(parts) not in (2, 3) or not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
                 raise ValueError(args.origin)
             key = load_signing_key(args.mavlink_key) if args.mavlink_key else None
-            peers = tuple((h, int(p)) for h, _, p in (x.rpartition(":") for x in args.mavlink_peer))
-            if any(h not in ("127.0.0.1", "::1") for h, _ in peers):
-                raise ValueError("--mavlink-peer must be on loopback (127.0.0.1:PORT)")
-            mav_cfg = MavlinkConfig(Origin(*parts), url=args.mavlink, signing_key=key, peers=peers)
+            mav_cfg = MavlinkConfig(Origin(*parts), url=urls[0], links=tuple(urls[1:]),
+                                    allow_remote=args.allow_remote, signing_key=key)
         except (ValueError, OSError) as exc:
             print(f"autopilot: --mavlink/--origin/--mavlink-key: {exc}", file=sys.stderr)
             return 2

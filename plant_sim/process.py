@@ -70,7 +70,7 @@ class PlantProcess:
         self.log = ChunkedLog(pa.out, "plant", chunk_rows=pa.chunk_rows)
         self.u = np.zeros(self.plant.n_u)
         self.cmd_t = float("nan")                     # time of the command held (its tick's t)
-        self.published = {k: 0 for k in ("ins", "depth", "beacon")}
+        self.published = {k: 0 for k in ("ins", "depth", "beacon", "gnss")}
         self.cmd_timeouts = 0
         self.commands = 0
         self.stale_commands = 0
@@ -182,7 +182,9 @@ class PlantProcess:
             "tick_resends": self.tick_resends,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k], "burst_dropped": s.n_burst_dropped,
-                            "outage": s.n_outage, "outage_lost": s.n_outage_lost}
+                            "outage": s.n_outage, "outage_lost": s.n_outage_lost,
+                            **({"submerged": s.n_submerged, "reacquiring": s.n_reacquiring}
+                               if k == "gnss" else {})}
                         for k, s in self.sensors.items()},
             "events": self.events.records(),
             "rx": self.inbox.counters(),
@@ -223,7 +225,8 @@ class PlantProcess:
         step = 0
         while step < self.n_steps and not self._stop:
             tick = Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
-                        n_depth=self.published["depth"], n_beacon=self.published["beacon"])
+                        n_depth=self.published["depth"], n_beacon=self.published["beacon"],
+                        n_gnss=self.published["gnss"])
             self._publish(tick)
             self._take_command(self._wait_command(k, tick), time.monotonic())
             for _ in range(min(self.every, self.n_steps - step)):
@@ -237,7 +240,7 @@ class PlantProcess:
             k += 1
         self._publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
                              n_depth=self.published["depth"], n_beacon=self.published["beacon"],
-                             final=True))
+                             n_gnss=self.published["gnss"], final=True))
 
     # -- realtime ----------------------------------------------------------------------------
     def _realtime(self, t0: float) -> None:

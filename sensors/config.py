@@ -1,6 +1,7 @@
 """Build the sensor suite from a YAML file (see configs/sensors/default.yaml)."""
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import numpy as np
@@ -10,12 +11,15 @@ from vehicle.config import Section, load_yaml
 from .base import PeriodicSensor
 from .beacon import Beacon
 from .depth import DepthSensor
+from .gnss import Gnss
 from .ins import ChannelNoise, Ins
 
 # fixed stream keys, so adding a sensor never changes another sensor's random numbers;
 # a sensor's dropout bursts (scripted events) draw from stream BURST_STREAM + its key
-_STREAM = {"ins": 1, "depth": 2, "beacon": 3}
+_STREAM = {"ins": 1, "depth": 2, "beacon": 3, "gnss": 4}
 BURST_STREAM = 100
+# the GNSS keys are optional: a missing one takes the model's default (sensors/gnss.py)
+_GNSS_DEFAULTS = {k: p.default for k, p in inspect.signature(Gnss).parameters.items()}
 
 # the keys each sensor takes (read in build_sensors below); an unknown key is an error
 COMMON_KEYS = ("enabled", "rate", "dropout")
@@ -26,6 +30,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "depth": COMMON_KEYS + ("noise_sigma", "latency"),
     "beacon": COMMON_KEYS + ("position", "sound_speed", "processing_delay", "outlier_probability",
                              "outlier_sigma", "noise_sigma", "noise_per_meter"),
+    "gnss": COMMON_KEYS + ("noise_sigma", "latency", "max_depth", "reacquire_s"),
 }
 
 
@@ -57,7 +62,8 @@ def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
         if not s.boolean("enabled", default=True):
             continue
         rng = np.random.default_rng([seed, stream])
-        rate = s.number("rate", "Hz", positive=True)
+        rate = s.number("rate", "Hz", default=_GNSS_DEFAULTS["rate_hz"] if kind == "gnss" else ...,
+                        positive=True)
         dropout = s.number("dropout", "probability", default=0.0, lo=0.0, hi=0.999)
         if kind == "ins":
             ch = [_channel(s.section(name)) for name in CHANNELS]
@@ -66,8 +72,10 @@ def build_sensors(cfg: Section, seed: int) -> dict[str, PeriodicSensor]:
         elif kind == "depth":
             out[kind] = DepthSensor(rng, rate, s.number("noise_sigma", "m", nonneg=True),
                                     s.number("latency", "s", default=0.0, nonneg=True), dropout)
-        else:
+        elif kind == "beacon":
             out[kind] = _beacon(s, rng, rate, dropout)
+        else:
+            out[kind] = _gnss(s, rng, rate, dropout)
         out[kind].burst_rng = np.random.default_rng([seed, BURST_STREAM + stream])
     return out
 
@@ -82,6 +90,14 @@ def _beacon(s: Section, rng: np.random.Generator, rate: float, dropout: float) -
         outlier_sigma=s.number("outlier_sigma", "m", nonneg=True),
         noise_sigma=s.number("noise_sigma", "m", nonneg=True),
         noise_per_meter=s.number("noise_per_meter", "m/m", nonneg=True))
+
+
+def _gnss(s: Section, rng: np.random.Generator, rate: float, dropout: float) -> Gnss:
+    d = _GNSS_DEFAULTS
+    return Gnss(rng, rate, noise_sigma=s.number("noise_sigma", "m", default=d["noise_sigma"], nonneg=True),
+                latency=s.number("latency", "s", default=d["latency"], nonneg=True), dropout=dropout,
+                max_depth=s.number("max_depth", "m", default=d["max_depth"]),
+                reacquire_s=s.number("reacquire_s", "s", default=d["reacquire_s"], nonneg=True))
 
 
 def _channel(s: Section) -> ChannelNoise:

@@ -63,7 +63,30 @@ class BeaconFix:
         _frozen(self, "position")
 
 
-SensorSample = InsSample | DepthSample | BeaconFix
+@dataclass(frozen=True)
+class GnssFix:
+    """A GNSS receiver's position fix, taken only while the antenna is at the surface.
+
+    A receiver gives latitude / longitude; the vehicle converts it about its NED origin
+    (``vehicle.geo``), so the fix is carried as a NED position, as a beacon fix is. The down
+    component is the true depth z of the body origin at ``t_meas`` (not a measurement: GNSS
+    height is too coarse to be one, the observers use the horizontal components only).
+    """
+
+    t_meas: float            # time the antenna was at `position`
+    t_avail: float           # time the fix leaves the receiver (t_meas + latency)
+    position: np.ndarray     # m, NED (north, east: measured; down: see above)
+    sigma: float             # m, the receiver's stated horizontal 1-sigma per axis
+    seq: int = 0
+    vehicle: int = 0
+    kind: str = "gnss"
+
+    def __post_init__(self) -> None:
+        _frozen(self, "position")
+
+
+PositionFix = BeaconFix | GnssFix      # horizontal position fixes (observers take both alike)
+SensorSample = InsSample | DepthSample | BeaconFix | GnssFix
 
 
 @dataclass(frozen=True)

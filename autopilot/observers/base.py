@@ -3,8 +3,8 @@ inputs that come from a bus (late, duplicated, out of order, malformed).
 
 Every observer x_hat(t) = update(t, samples, tau) follows the same rules for its inputs:
 - a sample with a non-finite t_meas is rejected (``rejected_samples``, or ``rejected_fixes``
-  for a beacon fix); its other fields are checked by the observer itself;
-- within one ``samples`` list, each channel (INS, depth, beacon) is taken in t_meas order; the
+  for a position fix: beacon or GNSS); its other fields are checked by the observer itself;
+- within one ``samples`` list, each channel (INS, depth, beacon, GNSS) is taken in t_meas order; the
   list positions of the channels are kept, so in-order input is processed exactly as it came;
 - on the INS and depth channels only the newest sample counts: a sample older than the newest
   one already taken on its channel is ignored (``out_of_order``), one with the same t_meas is a
@@ -23,8 +23,10 @@ from typing import Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
+from vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, SensorSample
 
+FIX_TYPES = (BeaconFix, GnssFix)   # horizontal position fixes: the fused observer and the EKF
+                                   # take both alike (their sigma, the same gate)
 T_TOL = 1e-9                 # s, an update at t >= observer.t - T_TOL is not "time going back"
 MAX_DEFERRED = 1000          # samples kept from calls with time going back
 COUNTERS = ("rejected_samples", "rejected_fixes", "out_of_order", "duplicates",
@@ -54,13 +56,15 @@ class Observer(Protocol):
 
 
 def channel(s: SensorSample) -> str:
-    """'ins', 'depth' or 'beacon' (the channel whose samples are ordered together)."""
+    """'ins', 'depth', 'beacon' or 'gnss' (the channel whose samples are ordered together)."""
     if isinstance(s, InsSample):
         return "ins"
     if isinstance(s, DepthSample):
         return "depth"
     if isinstance(s, BeaconFix):
         return "beacon"
+    if isinstance(s, GnssFix):
+        return "gnss"
     return type(s).__name__
 
 
@@ -126,7 +130,7 @@ class Ledger:
             if math.isfinite(s.t_meas):
                 ok.append(s)
             else:
-                self.n["rejected_fixes" if isinstance(s, BeaconFix) else "rejected_samples"] += 1
+                self.n["rejected_fixes" if isinstance(s, FIX_TYPES) else "rejected_samples"] += 1
         return time_ordered(ok)
 
     def is_new(self, s: SensorSample) -> bool:

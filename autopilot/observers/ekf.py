@@ -8,7 +8,9 @@ INS measures z_att = eta2 + b_att + v, z_vel = nu1 + b_vel + v with the white no
 while the errors were 2.1 / 1.25 / 3.25 mrad: heading NEES ~25.) The gyro bias (0.0005 rad/s)
 is left in r_rate. Prediction: the nominal model (eq 2.14-2.15) with forward Euler, covariance
 with the numerical Jacobian of that vector field (the bias blocks are diagonal). Updates: INS
-(attitude, rates, body velocity), depth, beacon fixes (horizontal position). Beacon latency is
+(attitude, rates, body velocity), depth, beacon fixes (horizontal position). GNSS fixes (at the
+surface) are taken exactly as beacon fixes, with their own sigma, and are also counted in
+``gnss_accepted`` / ``gnss_rejected``. Beacon latency is
 handled the same way as in the fused observer (innovation against the estimate buffered at
 t_meas), and fixes go through a chi-square gate, so the comparison is about the estimator, not
 the bookkeeping. ``nis_sum`` / ``nis_count`` accumulate the normalised innovation squared
@@ -42,10 +44,10 @@ from numba import njit
 
 from vehicle.dynamics import body_accel, matvec
 from vehicle.kinematics import J, wrap_angle
-from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
+from vehicle.messages import DepthSample, GnssFix, InsSample, PositionFix, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, FixBookkeeping, History, Ledger
+from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger
 
 
 @njit(cache=True)
@@ -104,7 +106,7 @@ class EKF(FixBookkeeping):
         self.t = float(t0)
         self._hist = History(self.t, self.x[:2], gains.history_s)
         self.accepted_fixes = 0
-        self._book = Ledger(extra=("late_dropped",))
+        self._book = Ledger(extra=("late_dropped", "gnss_accepted", "gnss_rejected"))
 
     def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.model
@@ -188,7 +190,14 @@ class EKF(FixBookkeeping):
         self._update(z, H, R, innov, channel="ins" if z.size > 1 else "depth")
         book.taken(s)
 
-    def _fix(self, s: BeaconFix) -> None:
+    def _fix(self, s: PositionFix) -> None:
+        """A beacon or GNSS fix: horizontal position, its sigma, the chi-square gate."""
+        before = self.accepted_fixes
+        self._fix_update(s)
+        if isinstance(s, GnssFix):
+            self._book.n["gnss_accepted" if self.accepted_fixes > before else "gnss_rejected"] += 1
+
+    def _fix_update(self, s: PositionFix) -> None:
         if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
             self._book.n["rejected_fixes"] += 1
             return
@@ -211,8 +220,8 @@ class EKF(FixBookkeeping):
         todo = self._book.admit(self._book.release(samples))
         # application time: t_meas for INS / depth (capped at t), t for fixes; stable, so equal
         # times keep the arrival order
-        for s in sorted(todo, key=lambda s: t if isinstance(s, BeaconFix) else min(s.t_meas, t)):
-            if isinstance(s, BeaconFix):
+        for s in sorted(todo, key=lambda s: t if isinstance(s, FIX_TYPES) else min(s.t_meas, t)):
+            if isinstance(s, FIX_TYPES):
                 self._predict_to(t, tau)
                 self._fix(s)
             elif isinstance(s, (InsSample, DepthSample)):

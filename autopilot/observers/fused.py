@@ -1,6 +1,14 @@
 """Fused observer (beyond the thesis): the PCH observer for INS + depth between fixes, and
 slow, late, lossy beacon fixes correcting a dead-reckoned horizontal position.
 
+GNSS fixes (``GnssFix``, at the surface only) are horizontal position fixes too: they go
+through the same update and gate as a beacon fix, with their own sigma. They count in
+``accepted_fixes`` / ``rejected_fixes`` and also in ``gnss_accepted`` / ``gnss_rejected``.
+A fix older than the correction state is rejected whichever channel it is on (a slow beacon
+fix measured before a GNSS fix already taken is lost; with both at 1 Hz on the same instants,
+as in ``configs/sensors/field.yaml``, none is while the beacon's latency stays under 1.1 s,
+i.e. within about 900 m of it).
+
 Dead reckoning p_dr(t) (``dead_reckoning``):
 - "ins" (default): the INS's own dead-reckoned position (``InsSample.position_dr``, the integral
   of J1(measured attitude) x measured body velocity, over ground), used as increments from the
@@ -40,12 +48,13 @@ from typing import Sequence
 
 import numpy as np
 
-from vehicle.messages import BeaconFix, InsSample, SensorSample
+from vehicle.messages import GnssFix, InsSample, PositionFix, SensorSample
 
-from .base import COUNTERS, Estimate, History, Ledger
+from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger
 from .pch import PCHObserver
 
 DEAD_RECKONING = ("ins", "model")
+GNSS_COUNTERS = ("gnss_accepted", "gnss_rejected")
 DRIFT_FRAMES = ("body", "ned")
 
 
@@ -96,7 +105,7 @@ class FusedObserver:
         self._shown = np.zeros(2)                           # correction in the output
         self._jump = np.zeros(2)                            # part of the fix steps not yet shown
         self.t = pch.t                                      # time of the last output
-        self._book = Ledger()
+        self._book = Ledger(extra=GNSS_COUNTERS)
 
     @property
     def n_rejected(self) -> int:
@@ -111,6 +120,7 @@ class FusedObserver:
         own, inner = self._book.counters(), self.pch.counters()
         out = {k: own.get(k, 0) + inner.get(k, 0) for k in COUNTERS}
         out["accepted_fixes"] = self.accepted_fixes
+        out.update({k: own[k] for k in GNSS_COUNTERS})
         return out
 
     def _estimate(self, t: float) -> Estimate:
@@ -135,7 +145,14 @@ class FusedObserver:
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
 
-    def _fix(self, f: BeaconFix) -> None:
+    def _take_fix(self, f: PositionFix) -> None:
+        """One fix through ``_fix``; a GNSS fix is also counted on its own."""
+        before = self.accepted_fixes
+        self._fix(f)
+        if isinstance(f, GnssFix):
+            self._book.n["gnss_accepted" if self.accepted_fixes > before else "gnss_rejected"] += 1
+
+    def _fix(self, f: PositionFix) -> None:
         n = self._book.n
         h = self._hist.at(f.t_meas)
         if h is None or not np.all(np.isfinite(f.position)):
@@ -199,15 +216,15 @@ class FusedObserver:
         if self._book.going_back(t, self.t, samples):
             return self._estimate(self.t)
         samples = self._book.release(samples)
-        fixes = self._book.admit(s for s in samples if isinstance(s, BeaconFix))
-        others = [s for s in samples if not isinstance(s, BeaconFix)]
+        fixes = self._book.admit(s for s in samples if isinstance(s, FIX_TYPES))
+        others = [s for s in samples if not isinstance(s, FIX_TYPES)]
         p_before = self.pch.eta[:2].copy()
         est = self.pch.update(t, others, tau)
         self._dead_reckon(t, est.eta[:2] - p_before, est)
         self._hist.append(est.t, np.concatenate([self._p_dr, self._gamma]))
         before = self._correction_now()
         for f in fixes:
-            self._fix(f)
+            self._take_fix(f)
         target = self._correction_now()                       # correction predicted to now
         # the step a fix makes is blended in over blend_s; the drift in between is not delayed
         a = 1.0 if self.k.blend_s <= 0 else min(1.0, max(0.0, t - self.t) / self.k.blend_s)
