@@ -428,8 +428,15 @@ class MavlinkVehicle:
         if msg.tc1 == 0:                                     # a request: answer with our time
             self._send(mav.MAVLink_timesync_message(int(self._now * 1e9), msg.ts1), via)
 
+    def _vehicle_time(self) -> float:
+        """s on the vehicle's clock: its control time (simulation time, lockstep or realtime;
+        what SITL stamps), else the time since the first poll."""
+        if self.state is not None and math.isfinite(self.state.t):
+            return float(self.state.t)
+        return self._now - (self._t_boot or 0.0)
+
     def _boot_ms(self) -> int:
-        return int((self._now - (self._t_boot or 0.0)) * 1000) & 0xFFFFFFFF
+        return int(self._vehicle_time() * 1000) & 0xFFFFFFFF
 
     # ---- commands ---------------------------------------------------------------------------
     def _on_command(self, msg, via) -> None:
@@ -919,7 +926,7 @@ class MavlinkVehicle:
             pwm = [pwm_from_thrust(float(s.thrust[i]), float(s.thrust_min[i]),
                                    float(s.thrust_max[i])) if i < n else 0 for i in range(16)]
             return [mav.MAVLink_servo_output_raw_message(
-                (int(self._now * 1e6) - int((self._t_boot or 0.0) * 1e6)) & 0xFFFFFFFF, 0, *pwm)]
+                int(self._vehicle_time() * 1e6) & 0xFFFFFFFF, 0, *pwm)]
         if name == "POSITION_TARGET_LOCAL_NED":
             r = s.ref_pos
             return [mav.MAVLink_position_target_local_ned_message(
