@@ -1,4 +1,10 @@
-"""Pressure depth sensor: depth = z + white noise (default sigma 0.05 m at 10 Hz)."""
+"""Pressure depth sensor: depth = max(z + white noise, 0) (default sigma 0.05 m at 10 Hz).
+
+It reads the water column above it, so never a negative depth: out of the water (z < 0) a
+pressure sensor reads the atmosphere, 0 m. The clamp is applied after the noise, so near the
+surface the reading is biased upwards (at z = 0 its mean is sigma / sqrt(2 pi)); below a few
+sigma it never acts and the reading is z + noise as it always was.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -19,4 +25,4 @@ class DepthSensor(PeriodicSensor):
 
     def measure(self, truth: PlantState) -> DepthSample:
         z = truth.position[2] + self.noise_sigma * self.rng.standard_normal()
-        return DepthSample(t_meas=truth.t, t_avail=truth.t + self.latency, depth=float(z))
+        return DepthSample(t_meas=truth.t, t_avail=truth.t + self.latency, depth=max(float(z), 0.0))

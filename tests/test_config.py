@@ -298,17 +298,22 @@ def test_reference_factory_errors(data, expected):
 def test_reference_and_guidance_factories_build_what_the_sections_say():
     import numpy as np
 
-    from autopilot.guidance.factory import build_guidance, build_reference
+    from autopilot.guidance.factory import build_guidance, build_reference, guidance_spec
     from autopilot.guidance.guidance import LOSGuidance, TrajectoryGuidance
     traj = build_reference(_sec({**CIRCLE, "center": [3.0, -4.0]}, "reference"), 100.0)
     p = traj(37.0).eta[:3]
     assert np.hypot(p[0] - 3.0, p[1] + 4.0) == pytest.approx(10.0) and p[2] == 5.0
-    assert isinstance(build_guidance(_sec(UNDER, "controller"), traj), LOSGuidance)
-    assert isinstance(build_guidance(_sec(PCH, "controller"), traj), TrajectoryGuidance)
-    msg = _one_line(lambda: build_guidance(_sec({**UNDER, "los_look_ahead": -1.0}, "controller"), traj))
+    g = build_guidance(guidance_spec(_sec(UNDER, "controller")), traj)
+    assert isinstance(g, LOSGuidance) and g.pacing is not None        # bounded: the default
+    g = build_guidance(guidance_spec(_sec({**UNDER, "form": "thesis"}, "controller")), traj)
+    assert isinstance(g, LOSGuidance) and g.pacing is None and g.heading_filter is None
+    assert isinstance(build_guidance(guidance_spec(_sec(PCH, "controller")), traj), TrajectoryGuidance)
+    msg = _one_line(lambda: guidance_spec(_sec({**UNDER, "los_look_ahead": -1.0}, "controller")))
     assert msg == "f.yaml: controller.los_look_ahead: must be >= 0 (m), got -1"
-    msg = _one_line(lambda: build_guidance(_sec({**UNDER, "los_min_distance": 0.0}, "controller"), traj))
+    msg = _one_line(lambda: guidance_spec(_sec({**UNDER, "los_min_distance": 0.0}, "controller")))
     assert msg == "f.yaml: controller.los_min_distance: must be > 0 (m), got 0"
+    msg = _one_line(lambda: guidance_spec(_sec({**UNDER, "pacing": {"d_0": 1.0}}, "controller")))
+    assert "controller.pacing.d_0: unknown key" in msg and "'d0'" in msg
 
 
 # ------------------------------------------------------------------- CurrentConfig

@@ -22,7 +22,7 @@ def test_passivity_energy_balance(mares_params):
     H(0) - H(T) equals the dissipated energy int nu^T D nu dt within 1 %."""
     model = VehicleModel(_no_restoring(mares_params))
     plant = Plant(model, dt=0.005, actuator="ideal")
-    plant.reset(nu=(1.2, 0.3, -0.4, 0.5, 0.2, -0.3))
+    plant.reset(position=(0, 0, 20), nu=(1.2, 0.3, -0.4, 0.5, 0.2, -0.3))   # deep: no surface
     res = simulate(plant, 20.0, np.zeros(6))
     H = 0.5 * np.einsum("ni,ij,nj->n", res.nu, model.M, res.nu)
     assert np.all(np.diff(H) <= 1e-12)

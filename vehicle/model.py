@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Section, load_yaml
+from .config import Section, load_yaml, merge
 from .dynamics import body_accel, coriolis, damping, restoring
 from .kinematics import J as J_eta
 from .kinematics import J1, J2, S
@@ -55,6 +55,8 @@ class VehicleParams:
     MA_derivs: np.ndarray        # 6x6 added-mass derivatives (X_udot ...); M_A = -MA_derivs
     D_derivs: np.ndarray         # 6x6 quadratic-drag derivatives (X_u|u| ...), eq 2.32
     thrusters: ThrusterGeometry = field(repr=False)
+    hull_length: float           # m, the hull as a cylinder (the sea surface, plant_sim)
+    hull_diameter: float         # m
 
     def perturbed(self, added_mass_scale: float = 1.0, drag_scale: float = 1.0,
                   diagonal_only: bool = True) -> "VehicleParams":
@@ -65,14 +67,20 @@ class VehicleParams:
         return replace(self, MA_derivs=ma, D_derivs=dd)
 
 
-def load_vehicle(path: str | Path) -> VehicleParams:
+def load_vehicle(path: str | Path, overrides: dict | None = None) -> VehicleParams:
     """Load and validate a vehicle file (see configs/vehicles/mares.yaml); an unknown key at
-    any level is an error naming the closest known key."""
+    any level is an error naming the closest known key. ``overrides`` (a scenario's
+    ``vehicle_overrides``, e.g. the trim ``{restoring: {buoyancy_ratio: 1.01}}``) are merged
+    into the file before it is checked: they are the vehicle, for the plant and the autopilot."""
     path = Path(path)
     data = load_yaml(path)
+    if overrides:
+        data = merge(data, overrides)
     top = Section(data, path.name).check_keys(
-        ("name", "rigid_body", "restoring", "added_mass", "drag", "thrusters", "thruster_limits"))
+        ("name", "rigid_body", "restoring", "added_mass", "drag", "thrusters", "thruster_limits",
+         "hull"))
     for key, keys in (("rigid_body", ("mass", "r_g", "inertia")),
+                      ("hull", ("length", "diameter")),
                       ("restoring", ("gravity", "buoyancy_ratio", "r_b")),
                       ("added_mass", tuple(ADDED_MASS_KEYS)), ("drag", tuple(DRAG_KEYS)),
                       ("thruster_limits", ("max_forward", "max_reverse", "time_constant"))):
@@ -125,10 +133,18 @@ def vehicle_from_dict(data: dict, source: str = "<vehicle>") -> VehicleParams:
         if i == j and D_derivs[i, j] >= 0:
             raise dr.error(key, f"diagonal drag derivative must be < 0 (dissipative), got {D_derivs[i, j]:g}")
 
+    hull = top.section("hull").check_keys(("length", "diameter"))
+    hull_length = hull.number("length", "m", positive=True)
+    hull_diameter = hull.number("diameter", "m", positive=True)
+    if hull_diameter > hull_length:
+        raise hull.error("diameter", f"must not exceed the hull length ({hull_length:g} m), "
+                                     f"got {hull_diameter:g}")
+
     thr = load_thrusters(top)
     W = m * grav
     params = VehicleParams(name=name, m=m, r_g=r_g, I0=I0, W=W, B=ratio * W, r_b=r_b,
-                           MA_derivs=MA_derivs, D_derivs=D_derivs, thrusters=thr)
+                           MA_derivs=MA_derivs, D_derivs=D_derivs, thrusters=thr,
+                           hull_length=hull_length, hull_diameter=hull_diameter)
     lam_min = np.linalg.eigvalsh(VehicleModel(params).M).min()
     if lam_min <= 0:
         raise am.error("X_udot", f"M = M_RB + M_A is not positive definite "

@@ -17,6 +17,12 @@ rigid_body:
     Iyy: 4.73
     Izz: 4.73
 
+# The hull as a cylinder: the plant's sea surface takes buoyancy, added mass, drag and the
+# current's bias in proportion to the immersed part of its cross-section (plant_sim.integrator).
+hull:
+  length: 1.5                  # m
+  diameter: 0.2                # m
+
 restoring:
   gravity: 9.81                # m/s^2
   buoyancy_ratio: 1.0          # B / W (dimensionless); 1.0 = neutrally buoyant
