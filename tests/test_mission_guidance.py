@@ -192,7 +192,7 @@ def test_missions_end_over_the_launch_point_at_the_surface(rtl):
         if g.complete:
             break
     assert g.complete and g.reached_seq == legs[-1].seq
-    assert np.linalg.norm(p[:2] - launch[:2]) <= 2.0 and p[2] <= 0.5
+    assert np.linalg.norm(p[:2] - launch[:2]) <= 2.0 and p[2] <= 0.3
     assert zs[0] == pytest.approx(8.0) and zs[-1] == 0.0
     _, d = g(t + 1.0, _eta(p))
     assert d.eta[2] == 0.0                          # holds at the surface

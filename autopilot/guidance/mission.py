@@ -84,7 +84,7 @@ class MissionGuidance:
                  accept_radius: float = 2.0, lead_max: float = 6.0,
                  max_pitch: float = math.radians(30.0), pacing: Pacing | None = None,
                  heading_filter: HeadingFilter | None = None, r_vertical: float = 5.0,
-                 surface_depth: float = 0.5) -> None:
+                 surface_depth: float = 0.3) -> None:
         if not legs:
             raise ValueError("a mission needs at least one leg")
         self.legs = legs
