@@ -26,6 +26,7 @@ def test_auv_run_flies_a_yaml_mission_with_a_beacon_outage_to_the_end(tmp_path):
     assert m["rms_pos_error_m"] < 4.0                                # bounded tracking error
     assert m["est_rms_horiz_error_m"] < 1.5                          # through the outage
     assert m["max_abs_roll_rad_after_settle"] < 1.0                  # no capsize
+    assert m["min_depth_m"] > -0.5 and m["final_depth_m"] <= 0.5    # afloat, never out of the water
     log = mavutil.mavlink_connection(str(tmp_path / "ground" / "ground.tlog"))
     kinds = set()
     while (msg := log.recv_match()) is not None:
@@ -92,14 +93,19 @@ def test_harbour_box_launches_afloat_and_ends_afloat(tmp_path):
     assert m["rms_pos_error_m"] < 3.0
 
 
-@pytest.mark.parametrize("kind", ["plan", "waypoints"])
-def test_auv_run_flies_a_ground_station_file(tmp_path, kind):
-    from ground.missions import write_plan, write_qgc_wpl
-    f = tmp_path / f"porto.{kind}"
-    (write_plan if kind == "plan" else write_qgc_wpl)(f, porto_items(), *([PORTO] if kind == "plan" else []))
+def test_auv_run_flies_a_plan_file(tmp_path):
+    """A QGroundControl .plan (home near Porto, 2 waypoints at 5 and 8 m, a loiter, RTL) on the
+    field scenario: flown to the end, afloat after."""
+    from ground.missions import write_plan
+    f = tmp_path / "porto.plan"
+    write_plan(f, porto_items(), PORTO)
     out = tmp_path / "run"
     rc = auv_run([str(f), "--out", str(out), "--timeout", "600"])
     assert rc == 0, (out / "ground.log").read_text()[-2000:]
+    check_porto_run(out)
+
+
+def check_porto_run(out) -> None:
     summ = json.loads((out / "ground" / "summary.json").read_text())
     assert summ["items_reached"] == [0, 1, 2, 3]                    # home stripped: 4 items
     assert summ["origin"][:2] == [PORTO.lat, PORTO.lon]
@@ -109,34 +115,38 @@ def test_auv_run_flies_a_ground_station_file(tmp_path, kind):
     assert deepest <= 0.5
 
 
-def test_mavproxy_joins_auv_run_as_a_second_station(tmp_path):
-    """``auv run --gcs udpout:127.0.0.1:P``: MAVProxy listening there (as it would for ArduPilot
-    SITL's --out) sees the vehicle, its mode and the mission the built-in station uploads, and
-    can command it (a parameter read), while the run completes."""
+def test_mavproxy_joins_auv_run_of_a_waypoints_file_as_a_second_station(tmp_path):
+    """``auv run porto.waypoints --gcs udpout:127.0.0.1:P``: MAVProxy listening there (as it
+    would for ArduPilot SITL's --out) sees the vehicle, its mode and the mission the built-in
+    station uploads, and reads a parameter, while the QGC WPL file is flown to the end."""
     import subprocess
     import sys
 
+    from ground.missions import write_qgc_wpl
     from tests.interop_helpers import free_udp_port
     from tests.test_interop import MavProxy
+    f = tmp_path / "porto.waypoints"
+    write_qgc_wpl(f, porto_items())
     port = free_udp_port()
     mp = MavProxy(f"udpin:127.0.0.1:{port}", tmp_path / "home")
     run = None
     try:
-        run = subprocess.Popen([sys.executable, "-m", "hil.run", str(ROOT / "configs" / "missions" / "short_box.yaml"),
-                                "--out", str(tmp_path / "run"), "--timeout", "240", "--gcs",
+        run = subprocess.Popen([sys.executable, "-m", "hil.run", str(f),
+                                "--out", str(tmp_path / "run"), "--timeout", "400", "--gcs",
                                 f"udpout:127.0.0.1:{port}"], stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
         mp.expect(r"Detected vehicle 1:1", 120.0)
         mp.out.seen_or_expect(r"Mode AUTO", 120.0, "the mode the built-in station set")
         mp.send("wp list")
         m = mp.expect(r"Requesting (\d+) waypoints", 20.0, "the mission download")
-        assert int(m.group(1)) >= 6                          # short_box: 6 items + home slot
+        assert int(m.group(1)) == 4                          # the file's 4 items (home stripped)
         mp.send("param fetch WPNAV_SPEED")
         mp.expect(r"WPNAV_SPEED = 1\.0", 20.0, "a parameter read over the second link")
         out, _ = run.communicate(timeout=300)
         assert run.returncode == 0, out[-3000:]
         assert "mission completed" in out
         assert mp.proc.poll() is None, "MAVProxy exited:\n" + mp.out.tail()
+        check_porto_run(tmp_path / "run")
     finally:
         if run is not None and run.poll() is None:
             import os

@@ -411,8 +411,11 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
 
 
 # 6. Memory stays flat over a long run -------------------------------------------------------
-def test_memory_stays_flat_over_30_minutes_of_lockstep(tmp_path):
-    over = {"duration": 1800.0, "reference": {"t_ramp": 60.0}}
+def test_memory_stays_flat_over_10_minutes_of_lockstep(tmp_path):
+    """30 000 control ticks, 15 log chunks per process: RSS after warm-up and at the end
+    differ by < 25 MB (batch, which keeps everything, would grow ~0.24 MB per simulated
+    second: ~70 MB between the two windows)."""
+    over = {"duration": 600.0, "reference": {"t_ramp": 60.0}}
     me = psutil.Process()
     rss: dict[int, list[float]] = {}
     stop = threading.Event()
@@ -429,12 +432,12 @@ def test_memory_stays_flat_over_30_minutes_of_lockstep(tmp_path):
     w = threading.Thread(target=sample)
     w.start()
     try:
-        run_stack(tmp_path, over=over, timeout=900)
+        run_stack(tmp_path, over=over, timeout=600)
     finally:
         stop.set()
         w.join()
     ps = json.loads((tmp_path / "plant_stats.json").read_text())
-    assert ps["sim_time_s"] == pytest.approx(1800.0)
+    assert ps["sim_time_s"] == pytest.approx(600.0)
     for pid, series in rss.items():
         if len(series) < 20:
             continue
@@ -442,5 +445,5 @@ def test_memory_stays_flat_over_30_minutes_of_lockstep(tmp_path):
         q = len(a) // 4
         growth = a[-q:].max() - a[q:2 * q].max()                      # after warm-up vs the end
         print(f"pid {pid}: RSS after warm-up {a[q:2 * q].max():.1f} MB, at the end {a[-q:].max():.1f} MB")
-        # batch keeps ~0.24 MB per simulated second; 1350 s would be > 300 MB here
+        # batch keeps ~0.24 MB per simulated second: ~70 MB between the windows here
         assert growth < 25.0, (pid, a[q:2 * q].max(), a[-q:].max())

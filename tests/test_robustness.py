@@ -106,8 +106,10 @@ def test_bounded_shaping_rejects_bad_shares():
 
 def test_factory_builds_the_form_and_rejects_unknown_keys(model):
     base = {"type": "underactuated_pch", "q_pos": 5.0, "q_ang": 50.0, "D_a": [5, 0, 40, 0, 30, 30]}
-    assert isinstance(build_controller(Section(base, "s.yaml", "controller"), model).inner,
-                      UnderactuatedPCH)
+    default = build_controller(Section(base, "s.yaml", "controller"), model).inner
+    assert isinstance(default, BoundedUnderactuatedPCH)                # the default form
+    thesis = build_controller(Section({**base, "form": "thesis"}, "s.yaml", "controller"), model).inner
+    assert type(thesis) is UnderactuatedPCH
     b = build_controller(Section({**base, "form": "bounded", "bounded": {"alpha": 0.5}},
                                  "s.yaml", "controller"), model).inner
     assert isinstance(b, BoundedUnderactuatedPCH) and b.s.alpha == 0.5

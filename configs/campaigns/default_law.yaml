@@ -1,9 +1,9 @@
 # Which form of the underactuated PCH law is the product default: the thesis form (eq 5.15 as
 # printed) against the bounded form, on variants of the shipped scenarios the gains were not
 # tuned on: seeds 11-13 (the current and every sensor draw differently), the current bias x
-# {1, 1.5, 2}, and the true vehicle's added mass x {0.8, 1.25} against the autopilot's model.
+# {1, 1.5, 2}, and the true vehicle's added mass x {0.8, 1, 1.25} against the autopilot's model.
 # Two bases: the ch6 circle in output feedback on the fused observer (what missions fly), and
-# the ch5 spiral in state feedback (the law alone). 4 groups x 3 x 2 x 3 seeds = 72 runs of
+# the ch5 spiral in state feedback (the law alone). 4 groups x 3 x 3 x 3 seeds = 108 runs of
 # 400 s (metrics over 100-340 s; a capsize anywhere is a failure).
 name: default_law
 description: >-
@@ -33,7 +33,7 @@ axes:
     values: [1.0, 1.5, 2.0]
   - name: added_mass_scale         # the true vehicle's added mass vs the autopilot's model
     set: true_vehicle.added_mass_scale
-    values: [0.8, 1.25]
+    values: [0.8, 1.0, 1.25]
 plots:
   envelope: current_scale
   failure_map: [current_scale, added_mass_scale]
