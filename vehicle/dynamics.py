@@ -99,6 +99,22 @@ def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def relative_velocity(nu: np.ndarray, nu_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(nu_r, nu_c_dot): the velocity relative to a constant irrotational current nu_c (body
+    frame, linear part) and the current's body-frame rate of change nu_c_dot = -omega x nu_c."""
+    nu_r = nu.copy()
+    nu_r[0] -= nu_c[0]
+    nu_r[1] -= nu_c[1]
+    nu_r[2] -= nu_c[2]
+    p, q, r = nu[3], nu[4], nu[5]
+    nuc_dot = np.zeros(6)                      # -omega x nu_c
+    nuc_dot[0] = -(q * nu_c[2] - r * nu_c[1])
+    nuc_dot[1] = -(r * nu_c[0] - p * nu_c[2])
+    nuc_dot[2] = -(p * nu_c[1] - q * nu_c[0])
+    return nu_r, nuc_dot
+
+
+@njit(cache=True)
 def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: np.ndarray,
                WB: float, rW: np.ndarray, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
                nu_c: np.ndarray) -> np.ndarray:
@@ -109,15 +125,7 @@ def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: n
     With nu_c = 0 this is exactly M nu_dot + C(nu) nu + D(nu) nu + g = tau. ``tau`` already
     includes the bias force J^T b.
     """
-    nu_r = nu.copy()
-    nu_r[0] -= nu_c[0]
-    nu_r[1] -= nu_c[1]
-    nu_r[2] -= nu_c[2]
-    p, q, r = nu[3], nu[4], nu[5]
-    nuc_dot = np.zeros(6)                      # -omega x nu_c
-    nuc_dot[0] = -(q * nu_c[2] - r * nu_c[1])
-    nuc_dot[1] = -(r * nu_c[0] - p * nu_c[2])
-    nuc_dot[2] = -(p * nu_c[1] - q * nu_c[0])
+    nu_r, nuc_dot = relative_velocity(nu, nu_c)
     rhs = (tau - restoring(WB, rW, r3) - coriolis_times_nu(M_RB, nu)
            - coriolis_times_nu(M_A, nu_r) - damping_times_nu(D_derivs, nu_r) + matvec(M_A, nuc_dot))
     return matvec(M_inv, rhs)
@@ -218,15 +226,7 @@ def surface_body_accel(f: float, d_w: float, M_RB: np.ndarray, M_A: np.ndarray,
       thrusters out of the water (``tau`` is applied as commanded).
     At f = 1 and eps (1 - f) = 0 this is body_accel (tested to round-off).
     """
-    nu_r = nu.copy()
-    nu_r[0] -= nu_c[0]
-    nu_r[1] -= nu_c[1]
-    nu_r[2] -= nu_c[2]
-    p, q, r = nu[3], nu[4], nu[5]
-    nuc_dot = np.zeros(6)                      # -omega x nu_c
-    nuc_dot[0] = -(q * nu_c[2] - r * nu_c[1])
-    nuc_dot[1] = -(r * nu_c[0] - p * nu_c[2])
-    nuc_dot[2] = -(p * nu_c[1] - q * nu_c[0])
+    nu_r, nuc_dot = relative_velocity(nu, nu_c)
     rW = rgW - f * rbB
     water = (coriolis_times_nu(M_A, nu_r) + damping_times_nu(D_derivs, nu_r)
              - matvec(M_A, nuc_dot))
