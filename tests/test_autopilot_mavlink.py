@@ -116,7 +116,7 @@ def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):
             got.add(m.seq)
     assert got == {0, 1}, got
     pos = wait(conn, "LOCAL_POSITION_NED", timeout=5)
-    assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5   # holding
+    assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5   # reached there (it then heads home)
 
 
 def test_ground_station_parameters_reach_the_law_and_the_observer_at_the_next_tick():
