@@ -335,8 +335,10 @@ def test_cli_runs_mission_to_completion_tlog_plots_summary(sim, wpl, tmp_path, c
     assert s["items_reached"] == list(range(n))
     assert 0 < s["time_to_complete"] < 30
     # the fake flies straight legs and turns for the next item 1 m before each waypoint, so it
-    # is never more than that 1 m acceptance radius off the leg it is on (the wrong leg: 12 m)
-    assert s["cross_track_max"] < 1.0
+    # is never more than that 1 m acceptance radius off the leg it is on (the wrong leg: 12 m);
+    # on mission time the reached event is placed within a tick of the samples around it, and
+    # at 15 m/s a tick is 0.3 m: up to 2 m at a corner
+    assert s["cross_track_max"] < 2.0
     # drawn about the vehicle's HOME_POSITION (1e-7 deg on the wire)
     assert s["origin"] == s["vehicle_home"]
     np.testing.assert_allclose(s["origin"], [ORIGIN.lat, ORIGIN.lon, ORIGIN.alt], atol=2e-7)
