@@ -92,7 +92,7 @@ def vehicle(tmp_path):
 
 def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):
     st, conn = vehicle
-    hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1, 20)
+    hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1, 90)   # a cold numba cache
     assert hb.type == ML.MAV_TYPE_SUBMARINE and hb.autopilot == ML.MAV_AUTOPILOT_GENERIC
     assert not hb.base_mode & ML.MAV_MODE_FLAG_SAFETY_ARMED
     wait(conn, "STATUSTEXT", lambda m: "underactuated_pch" in m.text, 10)      # what runs

@@ -533,9 +533,10 @@ def test_live_table_shows_the_vehicle_telemetry(sim, gs):
     from rich.console import Console
     from ground.display import render, snapshot
     sim.fake.pos = np.array([3.0, -4.0, 2.5])
-    gs.wait_until(lambda: "loop_hz" in gs.named and gs.latest("LOCAL_POSITION_NED") is not None
-                  and abs(gs.latest("LOCAL_POSITION_NED").z - 2.5) < 1e-6, 3.0,
-                  "loop_hz and the new position")
+    gs.wait_until(lambda: "loop_hz" in gs.named and "late_p99" in gs.named
+                  and gs.latest("LOCAL_POSITION_NED") is not None
+                  and abs(gs.latest("LOCAL_POSITION_NED").z - 2.5) < 1e-6, 10.0,
+                  "loop_hz, late_p99 and the new position")
     s = snapshot(gs)
     assert s["mode"] == "MANUAL" and s["armed"] == "disarmed"
     assert s["position"] == "N 3.0  E -4.0 m" and s["depth"] == "2.50 m"
