@@ -16,20 +16,12 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from autopilot.mavlink import MavlinkConfig, MavlinkVehicle, VehicleState
+from autopilot.mavlink import MavlinkConfig, MavlinkVehicle
+from bench_mavlink import state      # the same vehicle snapshot as the single-link benchmark
 from vehicle.mission import Origin
 
 N_POLLS = 2000
 KEY = bytes(range(32))
-
-
-def state() -> VehicleState:
-    return VehicleState(t=0.0, eta=np.array([10.0, -5.0, 3.0, 0.05, -0.1, 0.5]),
-                        nu=np.array([1.0, 0.1, 0.0, 0.01, 0.02, 0.03]),
-                        thrust=np.array([25.0, -25.0, 0.0, 50.0]), thrust_min=np.full(4, -50.0),
-                        thrust_max=np.full(4, 50.0), observer_converged=True, ins_alive=True,
-                        depth_alive=True, beacon_alive=True, last_beacon_fix=0.0, H_s=1.0,
-                        theta_hat=[0.1, 0.2], depth=3.0, loop_hz=50.0)
 
 
 def drain(socks: list[socket.socket]) -> None:

@@ -145,9 +145,10 @@ def resolve(target: Path, spacing: float, out: Path, observer: str | None,
     else:                                                          # a scenario
         del data
         sc_path, origin, ground_mission, name = target, DEFAULT_ORIGIN, None, target.stem
-    over = merge(merge(_law_defaults(sc_path, form), over), SURFACE_START)
-    if form is not None:
-        over = merge(over, _law_defaults(sc_path, form))
+    law = _law_defaults(sc_path, form)
+    over = merge(merge(law, over), SURFACE_START)
+    if form is not None:                      # --form wins over the mission's own law
+        over = merge(over, law)
     over = merge(over, overrides or {})
     sc = load_scenario(sc_path, over)
     if sc.observer is None or sc.sensors is None or observer:

@@ -154,7 +154,7 @@ class Gcs:
                               timeout=max(0.05, deadline - time.monotonic()))
             if m.get_type() == "MISSION_ACK":
                 return m.type
-            assert (m.target_system, m.target_component) == (255, 190)
+            assert (m.target_system, m.target_component) == (self.mav.srcSystem, self.mav.srcComponent)
             self.send_item(m.seq, items[m.seq] if m.seq < len(items) else items[-1])
         raise AssertionError("upload did not finish")
 

@@ -32,7 +32,7 @@ from autopilot.mavlink.signing import (NEW_STREAM_WINDOW, TICKS_PER_S, GuardedMA
 from autopilot.mavlink.vehicle import UNSIGNED_OK, write_signing_key
 from tests.test_autopilot_mavlink import free_udp_port
 from tests.test_autopilot_process_mavlink import (ARM, BY_NAME, CUSTOM, REL, SET_MODE, WP,
-                                                  alive, armed, start_stack)
+                                                  alive, arm_when_ready, armed, start_stack)
 from tests.test_mavlink_vehicle import Gcs
 
 KEY = bytes(range(1, 33))
@@ -143,20 +143,6 @@ class Station(Gcs):
         self.drain()
         return self.wait_msg("SYS_STATUS", timeout=3.0).errors_count4
 
-    def upload(self, items: list[tuple], timeout: float = 5.0, mission_type: int = 0) -> int:
-        """Gcs.upload for this station's system id: the MISSION_ACK type."""
-        self.drain()
-        self.mav.mission_count_send(1, 1, len(items), mission_type)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            m = self.wait_msg(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
-                              timeout=max(0.05, deadline - time.monotonic()))
-            if m.get_type() == "MISSION_ACK":
-                return m.type
-            assert m.target_system == self.mav.srcSystem
-            self.send_item(m.seq, items[min(m.seq, len(items) - 1)])
-        raise AssertionError("upload did not finish")
-
 
 @pytest.fixture(scope="module")
 def signed(tmp_path_factory):
@@ -182,15 +168,6 @@ def forge(sysid: int, link_id: int, msg, port: int) -> None:
         s.sendto(buf, ("127.0.0.1", port))
 
 
-def arm_ready(g: Gcs, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while (r := g.command(ARM, 1)) != mav.MAV_RESULT_ACCEPTED:
-        assert r == mav.MAV_RESULT_DENIED, f"ARM answered {r}"
-        assert time.monotonic() < deadline, f"arming refused for {timeout:g} s"
-        time.sleep(0.3)
-    g.wait_heartbeat(armed, what="armed")
-
-
 def test_forged_far_future_packet_cannot_lock_the_station_out(signed):
     sysid, link_id = 240, 5
     forge(sysid, link_id, arm_msg(), signed.port)          # before the station says anything
@@ -201,7 +178,7 @@ def test_forged_far_future_packet_cannot_lock_the_station_out(signed):
         assert not armed(s.wait_heartbeat(lambda m: True))  # the forged ARM did nothing
         before = s.refused()
         assert before >= 1                                  # it was counted as a bad signature
-        arm_ready(s)                                        # COMMAND_ACK accepted, armed
+        arm_when_ready(s, timeout=60.0)                     # COMMAND_ACK accepted, armed
         # again, in the middle of the signed exchange: a forged DISARM from the same ids
         forge(sysid, link_id, arm_msg(0.0), signed.port)
         time.sleep(0.3)
@@ -210,7 +187,7 @@ def test_forged_far_future_packet_cannot_lock_the_station_out(signed):
         lat, lon = (int(round(x * 1e7)) for x in ORIGIN)
         items = [(REL, WP, 0, 2.0, 0, NAN, lat, lon, -1.0),
                  (REL, WP, 0, 2.0, 0, NAN, lat + 900, lon, -2.0)]
-        assert s.upload(items) == mav.MAV_MISSION_ACCEPTED
+        assert s.upload(items, timeout=5.0) == mav.MAV_MISSION_ACCEPTED
         assert s.command(SET_MODE, CUSTOM, BY_NAME["POSHOLD"]) == mav.MAV_RESULT_ACCEPTED
         s.wait_mode("POSHOLD")
         assert s.command(ARM, 0) == mav.MAV_RESULT_ACCEPTED
@@ -251,7 +228,7 @@ def test_a_replayed_signed_arm_does_not_arm(signed):
         while time.monotonic() < t_end:
             assert not armed(s.wait_heartbeat(lambda m: True)), "a replayed ARM armed it"
         assert s.refused() >= before + 3                    # counted as replayed
-        arm_ready(s, timeout=10.0)                          # a fresh signed ARM still works
+        arm_when_ready(s, timeout=10.0)                          # a fresh signed ARM still works
         assert s.command(ARM, 0) == mav.MAV_RESULT_ACCEPTED
         alive(signed.st)
     finally:
@@ -277,7 +254,7 @@ def test_unsigned_command_on_the_second_link_is_refused(signed):
         assert not armed(hb) and hb.custom_mode != BY_NAME["POSHOLD"]
         assert u.wait_msg("SYS_STATUS").errors_count1 >= rejected + 6
         u.c.setup_signing(signed.key, sign_outgoing=True, link_id=0)   # now with the key
-        arm_ready(u, timeout=30.0)
+        arm_when_ready(u, timeout=30.0)
         assert u.command(ARM, 0) == mav.MAV_RESULT_ACCEPTED
         alive(signed.st)
     finally:

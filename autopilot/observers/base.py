@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Iterable, Protocol, Sequence, runtime_checkable
+from typing import Callable, Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -179,6 +179,15 @@ class History:
         t0, t1 = self._t[i - 1], self._t[i]
         w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
         return self._x[i - 1] + w * (self._x[i] - self._x[i - 1])
+
+
+def take_fix(obs, fix, update: Callable) -> None:
+    """``update(fix)`` for an observer with ``accepted_fixes`` and a ``Ledger`` ``_book``; a GNSS
+    fix is also counted on its own (``gnss_accepted`` / ``gnss_rejected``)."""
+    before = obs.accepted_fixes
+    update(fix)
+    if isinstance(fix, GnssFix):
+        obs._book.n["gnss_accepted" if obs.accepted_fixes > before else "gnss_rejected"] += 1
 
 
 class FixBookkeeping:

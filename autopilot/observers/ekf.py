@@ -44,10 +44,10 @@ from numba import njit
 
 from vehicle.dynamics import body_accel, matvec
 from vehicle.kinematics import J, wrap_angle
-from vehicle.messages import DepthSample, GnssFix, InsSample, PositionFix, SensorSample
+from vehicle.messages import DepthSample, InsSample, PositionFix, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger
+from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger, take_fix
 
 
 @njit(cache=True)
@@ -192,10 +192,7 @@ class EKF(FixBookkeeping):
 
     def _fix(self, s: PositionFix) -> None:
         """A beacon or GNSS fix: horizontal position, its sigma, the chi-square gate."""
-        before = self.accepted_fixes
-        self._fix_update(s)
-        if isinstance(s, GnssFix):
-            self._book.n["gnss_accepted" if self.accepted_fixes > before else "gnss_rejected"] += 1
+        take_fix(self, s, self._fix_update)
 
     def _fix_update(self, s: PositionFix) -> None:
         if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:

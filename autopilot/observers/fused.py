@@ -48,9 +48,9 @@ from typing import Sequence
 
 import numpy as np
 
-from vehicle.messages import GnssFix, InsSample, PositionFix, SensorSample
+from vehicle.messages import InsSample, PositionFix, SensorSample
 
-from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger
+from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger, take_fix
 from .pch import PCHObserver
 
 DEAD_RECKONING = ("ins", "model")
@@ -147,10 +147,7 @@ class FusedObserver:
 
     def _take_fix(self, f: PositionFix) -> None:
         """One fix through ``_fix``; a GNSS fix is also counted on its own."""
-        before = self.accepted_fixes
-        self._fix(f)
-        if isinstance(f, GnssFix):
-            self._book.n["gnss_accepted" if self.accepted_fixes > before else "gnss_rejected"] += 1
+        take_fix(self, f, self._fix)
 
     def _fix(self, f: PositionFix) -> None:
         n = self._book.n

@@ -415,11 +415,12 @@ def _scenario(c: _Ctx, top: dict, base: Path, laws: dict) -> tuple[Path, tuple[s
     if not sp.is_file():
         raise c.error("scenario", f"file not found: {sp}")
     try:
-        load_scenario(sp)
+        sc = load_scenario(sp)
     except ConfigError as exc:
         raise c.error("scenario", f"bad scenario: {exc}") from None
     try:
-        sc = load_scenario(sp, laws)
+        if laws:                              # the scenario alone loaded: the error is theirs
+            sc = load_scenario(sp, laws)
     except ConfigError as exc:
         key = next(iter(laws), "scenario")
         raise c.error(key, f"with the scenario {sp.name}: {exc}") from None
