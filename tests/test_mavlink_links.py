@@ -33,9 +33,9 @@ from pymavlink.dialects.v20 import common as mav
 from autopilot.mavlink.links import parse_link_url
 from tests.test_autopilot_mavlink import free_udp_port
 from tests.test_autopilot_process_mavlink import (ARM, BY_NAME, CUSTOM, REL, SET_MODE, WP,
-                                                  alive, armed, start_stack)
+                                                  alive, arm_when_ready, armed, start_stack)
 from tests.test_hil import SC
-from tests.test_signing import ORIGIN, Station, arm_ready
+from tests.test_signing import ORIGIN, Station
 
 NAN = float("nan")
 REPLIES = {"PARAM_VALUE", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_REQUEST_INT",
@@ -150,7 +150,7 @@ def test_a_link_to_nobody_does_not_stop_the_vehicle(three):
         while time.monotonic() - t0 < 5.0:                     # nobody on D for 5 s more
             beats.append(a.wait_heartbeat(lambda m: True, timeout=3.0))
         assert len(beats) >= 4
-        arm_ready(a, timeout=60.0)
+        arm_when_ready(a, timeout=60.0)
         assert a.command(ARM, 0) == mav.MAV_RESULT_ACCEPTED
         a.wait_heartbeat(lambda m: not armed(m), what="disarmed")
         d = Station(f"udpin:127.0.0.1:{three.d}", 253)         # now someone listens on D
