@@ -447,7 +447,7 @@ def test_set_message_interval(make):
     assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, att, 0) == mav.MAV_RESULT_ACCEPTED
     counts, _ = count_for(g, 1.5)
     assert 10 <= counts.get("ATTITUDE", 0) <= 20                   # default 10 Hz again
-    hp = mav.MAVLINK_MSG_ID_HOME_POSITION                          # off by default
+    hp = mav.MAVLINK_MSG_ID_HOME_POSITION                          # 0.2 Hz by default
     assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, hp, 200_000) == mav.MAV_RESULT_ACCEPTED
     counts, _ = count_for(g, 1.0)
     assert 3 <= counts.get("HOME_POSITION", 0) <= 7
@@ -641,8 +641,8 @@ def test_failsafe_beacon_outage_poshold_and_continue(make):
     fake.beacon_fixes = False
     g.wait_text("beacon outage: POSHOLD", timeout=3.0)
     g.wait_mode("POSHOLD")
-    g.wait_msg("SYS_STATUS", lambda m: not m.onboard_control_sensors_health
-               & mav.MAV_SYS_STATUS_SENSOR_GPS)
+    st = g.wait_msg("SYS_STATUS")                 # an acoustic fix is not a GPS: no bit
+    assert not st.onboard_control_sensors_present & mav.MAV_SYS_STATUS_SENSOR_GPS
     fake.beacon_fixes = True
     g.wait_text("Failsafe cleared: beacon")
     # action "continue": reported, the mode stays

@@ -85,8 +85,25 @@ class GnssFix:
         _frozen(self, "position")
 
 
+@dataclass(frozen=True)
+class PowerSample:
+    """The battery monitor's reading (a power module on the battery bus, as ArduSub's
+    BATT_MONITOR): terminal voltage, current drawn, charge drawn since the start, and the
+    state of charge the monitor estimates from it."""
+
+    t_meas: float
+    t_avail: float
+    voltage: float           # V at the battery terminals
+    current: float           # A drawn (>= 0)
+    consumed_ah: float       # Ah drawn since the start of the run
+    remaining: float         # state of charge, 0..1
+    seq: int = 0
+    vehicle: int = 0
+    kind: str = "power"
+
+
 PositionFix = BeaconFix | GnssFix      # horizontal position fixes (observers take both alike)
-SensorSample = InsSample | DepthSample | BeaconFix | GnssFix
+SensorSample = InsSample | DepthSample | BeaconFix | GnssFix | PowerSample
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from autopilot.guidance.mission import HoldGuidance, Leg, MissionGuidance
 from autopilot.observers.fused import FusedObserver
 from vehicle import mission as mi
 from vehicle.geo import geodetic_to_ned
+from vehicle.messages import GnssFix, PowerSample
 from vehicle.mission import Origin
 
 from .interface import MODES, ParamSpec, ParamTable, VehicleState
@@ -82,6 +83,9 @@ class SensorHealth:
     depth: bool = False
     beacon: bool = False
     last_fix: float = math.nan
+    gnss: GnssFix | None = None          # the last GNSS fix received (None: none yet)
+    gnss_alive: bool = False             # a fix received within the receiver's timeout
+    power: PowerSample | None = None     # the battery monitor's last reading (None: none yet)
 
 
 class MavlinkBridge:
@@ -95,6 +99,7 @@ class MavlinkBridge:
         # missions are flown with the trajectory's guidance spec (LOS, path clock, filter)
         self.spec = getattr(ap.guidance, "spec", None) or GuidanceSpec(los=True)
         self._mode: int | None = None
+        self._home_version = 0
         self._mission_version = -1
         self._legs: list[Leg] = []
         self._mission: MissionGuidance | None = None
@@ -128,6 +133,11 @@ class MavlinkBridge:
         """Apply the ground station's requests; True when the thrusters may run."""
         self._apply_params()
         cmds = self.mav.commands
+        if cmds.home_version != self._home_version and cmds.home is not None:
+            self._home_version = cmds.home_version          # DO_SET_HOME: returns go there
+            n, e, _ = geodetic_to_ned(*cmds.home, self.origin)
+            self.launch = np.array([n, e, 0.0])
+            self._mission_version = -1                      # rebuild the legs
         if cmds.mission_version != self._mission_version:
             self._mission_version = cmds.mission_version
             self._legs = legs_from_items(cmds.mission, self.origin, self.mav.params["WPNAV_SPEED"],
@@ -181,4 +191,5 @@ class MavlinkBridge:
             H_s=self.ap.last_output.H_s if (self.driving and self.ap.last_output is not None) else math.nan,
             depth=float(eta[2]),
             mission_seq=m.current_seq if m is not None else self.mav.commands.mission_current,
-            reached_seq=m.reached_seq if m is not None else -1))
+            reached_seq=m.reached_seq if m is not None else -1,
+            gnss=health.gnss, gnss_alive=health.gnss_alive, power=health.power))

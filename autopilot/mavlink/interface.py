@@ -18,6 +18,7 @@ from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from vehicle.messages import GnssFix, PowerSample
 from vehicle.mission import MissionItem
 
 # ArduSub custom_mode numbers (the subset this vehicle flies; ACRO 1 and CIRCLE 7 are refused)
@@ -69,6 +70,9 @@ class VehicleState:
     depth: float = math.nan              # depth sensor reading, m (NaN: none)
     mission_seq: int = 0
     reached_seq: int = -1
+    gnss: GnssFix | None = None          # the last GNSS fix received (None: none yet)
+    gnss_alive: bool = False             # a fix within the receiver's timeout (at the surface)
+    power: PowerSample | None = None     # the battery monitor's last reading (None: none)
 
 
 class StateSource(Protocol):
@@ -96,7 +100,9 @@ class VehicleCommands:
     counts the replacements, so ``if cmds.mission_version != mine: take cmds.mission``.
     ``mission_current`` is the item the ground station asked for (MISSION_SET_CURRENT,
     MISSION_START); ``current_version`` counts those requests. ``failsafes`` maps each active
-    failsafe ("gcs", "sensor", "beacon") to its action (FS_CONTINUE/POSHOLD/SURFACE).
+    failsafe ("gcs", "sensor", "beacon", "battery_low", "battery_critical") to its action
+    (FS_CONTINUE/POSHOLD/SURFACE). ``home`` is set by MAV_CMD_DO_SET_HOME (``home_version``
+    counts the changes): the point a return to launch goes back to.
     """
 
     mode: int = MODES["MANUAL"]
@@ -107,6 +113,8 @@ class VehicleCommands:
     current_version: int = 0
     guided_target: GuidedTarget | None = None
     failsafes: dict[str, int] = field(default_factory=dict)
+    home: tuple[float, float, float] | None = None   # lat, lon (deg), alt (m); None: the origin
+    home_version: int = 0
 
     @property
     def mode_name(self) -> str:

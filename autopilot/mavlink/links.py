@@ -20,9 +20,11 @@ import ipaddress
 import socket
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import common as mav
-
+from .dialect import load as load_dialect
 from .signing import GuardedMAVLink, SigningGuard
+
+mav = load_dialect()      # common + standard modes + PROTOCOL_VERSION (dialect.py)
+
 
 KINDS = ("udpin", "udpout")
 MAX_DATAGRAM = 65535

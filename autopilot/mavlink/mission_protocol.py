@@ -18,10 +18,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pymavlink.dialects.v20 import common as mav
-
 from vehicle import mission as mi
 from vehicle.mission import MissionItem
+
+from .dialect import load as load_dialect
+
+mav = load_dialect()      # common + standard modes + PROTOCOL_VERSION (dialect.py)
+
 
 NAV_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME)
 LEG_COMMANDS = (*NAV_COMMANDS, mi.NAV_RETURN_TO_LAUNCH)     # the items the vehicle travels

@@ -30,7 +30,11 @@ import hashlib
 import hmac
 from typing import Collection
 
-from pymavlink.dialects.v20 import common as mav
+from .dialect import load as load_dialect
+
+mav = load_dialect()      # common + standard modes + PROTOCOL_VERSION (dialect.py)
+
+
 
 MAVLINK_EPOCH_UNIX = 1420070400        # 2015-01-01T00:00:00Z
 TICKS_PER_S = 100_000                  # 10 µs units

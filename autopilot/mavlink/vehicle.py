@@ -16,7 +16,25 @@ non-blocking too; a send error is counted, never raised.
 
 - Identity: MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_GENERIC, ArduSub's custom_mode numbers
   (``interface.MODES``). system_status: BOOT before the first state, STANDBY disarmed, ACTIVE
-  armed, CRITICAL while a failsafe is active.
+  armed, CRITICAL while a failsafe is active. AUTOPILOT_VERSION: version 1.0.0 official
+  (0x010000FF) and the capability bits of what is implemented (``CAPABILITIES``).
+- Standard modes (mavlink.io/en/services/standard_modes.html), so a ground station that does
+  not know ArduSub names the modes and can switch them: AVAILABLE_MODES for each mode
+  (REQUEST_MESSAGE 435, param2 = index from 1, 0 = all), CURRENT_MODE on every change and at
+  1 Hz, AVAILABLE_MODES_MONITOR at 0.2 Hz, DO_SET_STANDARD_MODE (``STANDARD_MODES``); the
+  custom-mode numbers work as before.
+- PROTOCOL_VERSION (REQUEST_MESSAGE 300 or MAV_CMD_REQUEST_PROTOCOL_VERSION): MAVLink 2, with
+  the hash of the definitions the dialect was generated from (``dialect.py``). MAVLink 1 frames
+  are parsed without a key and refused (counted ``mavlink1_refused``) with one: they cannot
+  be signed.
+- HOME_POSITION at 0.2 Hz and on every change (MAV_CMD_DO_SET_HOME; the launch point at first).
+- GPS_RAW_INT (when a GNSS receiver is fitted): a 3D fix while fixes arrive (at the surface),
+  no fix otherwise. BATTERY_STATUS and the SYS_STATUS battery fields (when a battery monitor
+  reports), and the battery failsafe: low and critical levels of remaining charge (mAh) or
+  voltage (``FS_BATT_*``), each with an action (continue, POSHOLD, SURFACE).
+- SYS_STATUS sensor bits tell what is fitted and healthy: INS (gyro, accelerometer, compass),
+  depth (absolute pressure), GPS only with a GNSS receiver, the observer (AHRS), the motor
+  outputs, the battery, the pre-arm checks. The acoustic beacon has no bit of its own.
 - Commands (COMMAND_LONG and COMMAND_INT) are always answered with COMMAND_ACK addressed to the
   sender; unknown ones with MAV_RESULT_UNSUPPORTED. MAV_CMD_NAV_RETURN_TO_LAUNCH switches to
   SURFACE: an AUV's way home from depth is up (a transit back to the origin is not done here).
@@ -51,25 +69,46 @@ from typing import Callable
 
 import numpy as np
 import pymap3d
-from pymavlink.dialects.v20 import common as mav
 
+from vehicle.messages import PowerSample
 from vehicle.mission import MissionItem, Origin
 
 from . import mission_protocol as mp
+from .dialect import library_hash, spec_hash
+from .dialect import load as load_dialect
 from .interface import (FS_ACTION_MODE, FS_ACTION_NAMES, FS_CONTINUE, FS_SURFACE,
                         MODE_NAMES, MODES, GuidedTarget, ParamSpec, ParamTable, VehicleCommands,
                         VehicleState)
 from .links import Link, parse_link_url
 from .signing import SigningGuard, signing_timestamp
 
+mav = load_dialect()      # common + standard modes + PROTOCOL_VERSION (dialect.py)
+
+
 RHO_SEAWATER = 1025.0        # kg/m^3
 G0 = 9.80665                 # m/s^2
 P_ATM = 101325.0             # Pa at the surface
 FORCE_ARM_MAGIC = 21196      # param2 of ARM_DISARM that skips the pre-arm checks (MAVLink)
 
-CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+# what is implemented: MISSION_ITEM_INT and MISSION_ITEM uploads, MAVLink 2 (and signing),
+# float parameters, COMMAND_INT, SET_POSITION_TARGET_LOCAL_NED in GUIDED
+CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+VERSION_1_0_0 = 0x010000FF    # major, minor, patch, FIRMWARE_VERSION_TYPE_OFFICIAL (255)
+
+# each mode's standard mode (MAV_STANDARD_MODE), where one applies
+STANDARD_MODES: dict[str, int] = {
+    "STABILIZE": mav.MAV_STANDARD_MODE_NON_STANDARD,
+    "ALT_HOLD": mav.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+    "AUTO": mav.MAV_STANDARD_MODE_MISSION,
+    "GUIDED": mav.MAV_STANDARD_MODE_NON_STANDARD,
+    "SURFACE": mav.MAV_STANDARD_MODE_SAFE_RECOVERY,     # an AUV's way to safety: up
+    "POSHOLD": mav.MAV_STANDARD_MODE_POSITION_HOLD,
+    "MANUAL": mav.MAV_STANDARD_MODE_NON_STANDARD,
+}
+MODE_ORDER = tuple(sorted(MODES, key=MODES.get))    # AVAILABLE_MODES index i+1 is MODE_ORDER[i]
 
 # telemetry streams: name -> (message id, default rate in Hz; 0 = only on request)
 STREAMS: dict[str, tuple[int, float]] = {
@@ -86,7 +125,11 @@ STREAMS: dict[str, tuple[int, float]] = {
     "POSITION_TARGET_LOCAL_NED": (mav.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 2.0),
     "MISSION_CURRENT": (mav.MAVLINK_MSG_ID_MISSION_CURRENT, 1.0),
     "NAMED_VALUE_FLOAT": (mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 1.0),
-    "HOME_POSITION": (mav.MAVLINK_MSG_ID_HOME_POSITION, 0.0),
+    "HOME_POSITION": (mav.MAVLINK_MSG_ID_HOME_POSITION, 0.2),
+    "CURRENT_MODE": (mav.MAVLINK_MSG_ID_CURRENT_MODE, 1.0),
+    "AVAILABLE_MODES_MONITOR": (mav.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, 0.2),
+    "GPS_RAW_INT": (mav.MAVLINK_MSG_ID_GPS_RAW_INT, 1.0),            # with a GNSS receiver
+    "BATTERY_STATUS": (mav.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),      # with a battery monitor
 }
 STREAM_BY_ID = {mid: name for name, (mid, _) in STREAMS.items()}
 
@@ -101,18 +144,40 @@ UNSIGNED_OK = frozenset({
 INS_BITS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
             | mav.MAV_SYS_STATUS_SENSOR_3D_MAG)
 DEPTH_BIT = mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-BEACON_BIT = mav.MAV_SYS_STATUS_SENSOR_GPS              # acoustic fixes stand in for GNSS
+GPS_BIT = mav.MAV_SYS_STATUS_SENSOR_GPS                 # only with a GNSS receiver fitted
 OBSERVER_BIT = mav.MAV_SYS_STATUS_AHRS
 MOTOR_BIT = mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+BATTERY_BIT = mav.MAV_SYS_STATUS_SENSOR_BATTERY         # only with a battery monitor
 PREARM_BIT = mav.MAV_SYS_STATUS_PREARM_CHECK
-SENSOR_BITS = INS_BITS | DEPTH_BIT | BEACON_BIT | OBSERVER_BIT | MOTOR_BIT | PREARM_BIT
+BASE_BITS = INS_BITS | DEPTH_BIT | OBSERVER_BIT | MOTOR_BIT | PREARM_BIT
 
-FAILSAFE_TEXT = {"gcs": "GCS link lost", "sensor": "sensor loss", "beacon": "beacon outage"}
+FAILSAFE_TEXT = {"gcs": "GCS link lost", "sensor": "sensor loss", "beacon": "beacon outage",
+                 "battery_low": "battery low", "battery_critical": "battery critical"}
+FAILSAFE_ACT = {"gcs": "FS_GCS_ACT", "sensor": "FS_SENS_ACT", "beacon": "FS_BCN_ACT",
+                "battery_low": "FS_BATT_LOW_ACT", "battery_critical": "FS_BATT_CRT_ACT"}
+BATTERY_LATCHED = ("battery_low", "battery_critical")   # a battery does not recover in a run
+UINT16_MAX = 0xFFFF
 
 
-def failsafe_params() -> list[ParamSpec]:
-    """The vehicle side's own parameters (added to the table it is given)."""
-    return [
+def failsafe_params(capacity_ah: float | None = None) -> list[ParamSpec]:
+    """The vehicle side's own parameters (added to the table it is given). With a battery
+    (``capacity_ah``) the battery failsafe's levels (ArduSub's BATT_LOW_* / BATT_CRT_* /
+    BATT_FS_*_ACT, here FS_BATT_*): remaining mAh at or below a level, or the voltage below
+    its level for ``FS_BATT_TIMER`` s (0: that test off)."""
+    bat: list[ParamSpec] = []
+    if capacity_ah is not None:
+        cap = float(capacity_ah) * 1000.0
+        bat = [
+            ParamSpec("BATT_CAPACITY", round(cap), 0.0, 1e6, "mAh, the battery's capacity (vehicle config)"),
+            ParamSpec("FS_BATT_LOW_MAH", round(0.3 * cap), 0.0, 1e6, "mAh remaining: battery low"),
+            ParamSpec("FS_BATT_CRT_MAH", round(0.15 * cap), 0.0, 1e6, "mAh remaining: battery critical"),
+            ParamSpec("FS_BATT_LOW_VOLT", 0.0, 0.0, 100.0, "V: battery low (0: off)"),
+            ParamSpec("FS_BATT_CRT_VOLT", 0.0, 0.0, 100.0, "V: battery critical (0: off)"),
+            ParamSpec("FS_BATT_TIMER", 10.0, 0.0, 120.0, "s below a voltage level before it counts"),
+            ParamSpec("FS_BATT_LOW_ACT", FS_CONTINUE, 0, 2, "battery low: 0 warn and continue, 1 POSHOLD, 2 SURFACE"),
+            ParamSpec("FS_BATT_CRT_ACT", FS_SURFACE, 0, 2, "battery critical (default SURFACE)"),
+        ]
+    return bat + [
         ParamSpec("FS_GCS_TIMEOUT", 5.0, 0.5, 120.0, "s without a GCS HEARTBEAT (armed)"),
         ParamSpec("FS_GCS_ACT", FS_CONTINUE, 0, 2,
                   "0 continue (default: an AUV flies its mission without a link), 1 POSHOLD, 2 SURFACE"),
@@ -183,6 +248,8 @@ class MavlinkConfig:
     links: tuple[str, ...] = ()            # more links: udpin:HOST:PORT, udpout:HOST:PORT
     peers: tuple[tuple[str, int], ...] = ()   # (host, port): each a udpout link (as links)
     signing_key: bytes | None = None       # 32 bytes (load_signing_key)
+    gnss: bool = False                     # a GNSS receiver is fitted (GPS_RAW_INT, GPS bit)
+    battery_capacity_ah: float | None = None   # a battery monitor is fitted (vehicle config)
     max_rx_per_poll: int = 50
     max_params_per_poll: int = 10
     max_texts_per_poll: int = 5
@@ -192,7 +259,7 @@ class MavlinkConfig:
     limits: mp.MissionLimits = field(default_factory=mp.MissionLimits)
     mission_retry_s: float = 0.5
     mission_max_tries: int = 5
-    flight_sw_version: int = 0x00010000
+    flight_sw_version: int = VERSION_1_0_0
 
 
 @dataclass(frozen=True)
@@ -221,7 +288,7 @@ class MavlinkVehicle:
         self.cfg = config
         self.wall_clock = wall_clock
         self.params = params if params is not None else ParamTable()
-        for spec in failsafe_params():
+        for spec in failsafe_params(config.battery_capacity_ah):
             if spec.name not in self.params:
                 self.params.add(spec)
         self.commands = VehicleCommands()
@@ -248,6 +315,12 @@ class MavlinkVehicle:
         self._last_gcs_hb = -math.inf
         self._reached = -1
         self._mission_started = False
+        self._intended: int | None = None            # the mode last asked for (CURRENT_MODE)
+        self._mode_changed = False
+        self._home_changed = False
+        self._low_volt_since: dict[str, float] = {}  # battery level -> state time below it
+        self._energy_j = 0.0                         # V I integrated over the monitor's readings
+        self._power_t: float | None = None
         self._cmd_handlers = {
             mav.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm,
             mav.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
@@ -259,6 +332,9 @@ class MavlinkVehicle:
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
             mav.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
             mav.MAV_CMD_DO_SET_MISSION_CURRENT: self._cmd_set_current,
+            mav.MAV_CMD_DO_SET_STANDARD_MODE: self._cmd_set_standard_mode,
+            mav.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._cmd_request_protocol,
+            mav.MAV_CMD_DO_SET_HOME: self._cmd_set_home,
         }
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "COMMAND_LONG": self._on_command,
@@ -326,6 +402,7 @@ class MavlinkVehicle:
         the last one)."""
         if state is not None:
             self.state = state
+            self._integrate_energy(state.power)
         if self._t_boot is None:
             self._t_boot = now
             for i, st in enumerate(self._streams.values()):   # spread the streams over ticks
@@ -349,6 +426,12 @@ class MavlinkVehicle:
             self._upload_result(self.uploader.poll(now), up.addr)
         self._failsafes(now)
         self._item_reached()
+        if self._mode_changed:
+            self._mode_changed = False
+            self._send(self._current_mode())
+        if self._home_changed:
+            self._home_changed = False
+            self._send(self._home_position())
         self._send_streams(now)
         self._send_params()
         self._send_texts()
@@ -373,6 +456,9 @@ class MavlinkVehicle:
     def _on_datagram(self, now: float, link: Link, data: bytes, addr) -> None:
         self.counters["rx_datagrams"] += 1
         link.counters["rx_datagrams"] += 1
+        if self.guard is not None and data[:1] == b"\xfe":    # MAVLink 1 cannot be signed
+            self.counters["mavlink1_refused"] += 1
+            return
         try:
             msgs = link.parse(data)                          # one datagram each
         except Exception:
@@ -441,7 +527,10 @@ class MavlinkVehicle:
     # ---- commands ---------------------------------------------------------------------------
     def _on_command(self, msg, via) -> None:
         if msg.get_type() == "COMMAND_INT":
-            p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
+            x, y = float(msg.x), float(msg.y)
+            if msg.frame in mp.POSITION_FRAMES:              # degrees * 1e7 on the wire
+                x, y = x * 1e-7, y * 1e-7
+            p = [msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z]
         else:
             p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
                  msg.param7]
@@ -473,6 +562,11 @@ class MavlinkVehicle:
             out.append("observer not converged")
         alive = {"ins": s.ins_alive, "depth": s.depth_alive, "beacon": s.beacon_alive}
         out += [f"no {k}" for k in self.cfg.prearm_sensors if not alive.get(k, False)]
+        if self.cfg.battery_capacity_ah is not None:
+            if s.power is None:
+                out.append("no battery monitor reading")
+            elif self._battery_levels(s.power)["battery_critical"]:
+                out.append("battery critical")
         return out
 
     def _cmd_arm(self, p, via):
@@ -518,21 +612,40 @@ class MavlinkVehicle:
             self.report(f"mode change refused: unknown mode {custom:g} (base {base:g}, "
                         f"sub {sub:g})", mav.MAV_SEVERITY_WARNING)
             return mav.MAV_RESULT_DENIED
+        return self._request_mode(mode)
+
+    def _request_mode(self, mode: int) -> int:
+        """A mode change a ground station asked for (it becomes the intended mode)."""
         if mode == MODES["AUTO"] and not self.commands.mission:
             self.report("mode change refused: AUTO needs a mission", mav.MAV_SEVERITY_WARNING)
             return mav.MAV_RESULT_DENIED
+        self._intended = mode
         self._enter_mode(mode)
         return mav.MAV_RESULT_ACCEPTED
 
     def _enter_mode(self, mode: int) -> None:
+        """Any mode change (a request, a failsafe, the mission ending); CURRENT_MODE goes out
+        in the same poll, after the command's ACK."""
         if mode != self.commands.mode:
             self.commands.mode = mode
             self.report(f"Mode {MODE_NAMES[mode]}")
             if mode == MODES["AUTO"] and self.commands.armed:
                 self._mission_started = True
+            self._mode_changed = True
 
     def _cmd_set_mode(self, p, via):
         return self._set_mode(p[0], p[1], p[2]), []
+
+    def _cmd_set_standard_mode(self, p, via):
+        """MAV_CMD_DO_SET_STANDARD_MODE: a standard mode this vehicle has, else FAILED (as
+        the standard says)."""
+        std = int(p[0]) if math.isfinite(p[0]) and p[0] == int(p[0]) else -1
+        names = [n for n, v in STANDARD_MODES.items()
+                 if v == std and v != mav.MAV_STANDARD_MODE_NON_STANDARD]
+        if not names:
+            self.report(f"standard mode {p[0]:g} not supported", mav.MAV_SEVERITY_WARNING)
+            return mav.MAV_RESULT_FAILED, []
+        return self._request_mode(MODES[names[0]]), []
 
     def _cmd_mission_start(self, p, via):
         n = len(self.commands.mission)
@@ -544,12 +657,40 @@ class MavlinkVehicle:
             if first != int(first) or not 0 <= first < n:
                 return mav.MAV_RESULT_DENIED, []
             self._set_current(int(first))
+        self._intended = MODES["AUTO"]
         self._enter_mode(MODES["AUTO"])
         self._mission_started = True
         return mav.MAV_RESULT_ACCEPTED, []
 
     def _cmd_rtl(self, p, via):
+        self._intended = MODES["SURFACE"]
         self._enter_mode(MODES["SURFACE"])
+        return mav.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_request_protocol(self, p, via):
+        return mav.MAV_RESULT_ACCEPTED, [self._protocol_version()]
+
+    def _cmd_set_home(self, p, via):
+        """MAV_CMD_DO_SET_HOME: param1 1 = here (the estimate), 0 = params 5-7 (lat, lon,
+        alt); the new home goes to every station at once."""
+        if p[0] == 1.0:
+            s = self.state
+            if s is None or not all(math.isfinite(v) for v in s.eta[:3]):
+                return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
+            o = self.cfg.origin
+            home = pymap3d.ned2geodetic(float(s.eta[0]), float(s.eta[1]), 0.0, o.lat, o.lon, o.alt)
+        elif p[0] == 0.0:
+            home = (p[4], p[5], p[6])
+            if not (all(math.isfinite(v) for v in home) and abs(home[0]) <= 90
+                    and abs(home[1]) <= 180 and home[0] != 0.0):
+                return mav.MAV_RESULT_DENIED, []
+        else:
+            return mav.MAV_RESULT_DENIED, []
+        c = self.commands
+        c.home = (float(home[0]), float(home[1]), float(home[2]))
+        c.home_version += 1
+        self.report(f"Home set to {c.home[0]:.6f}, {c.home[1]:.6f}")
+        self._home_changed = True                    # to everyone, after the ACK
         return mav.MAV_RESULT_ACCEPTED, []
 
     def _cmd_request_version(self, p, via):
@@ -559,9 +700,20 @@ class MavlinkVehicle:
         mid = int(p[0]) if math.isfinite(p[0]) else -1
         if mid == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
+        if mid == mav.MAVLINK_MSG_ID_PROTOCOL_VERSION:
+            return mav.MAV_RESULT_ACCEPTED, [self._protocol_version()]
+        if mid == mav.MAVLINK_MSG_ID_AVAILABLE_MODES:
+            idx = int(p[1]) if math.isfinite(p[1]) and p[1] == int(p[1]) else -1
+            if idx == 0:
+                return mav.MAV_RESULT_ACCEPTED, [self._available_mode(i)
+                                                 for i in range(1, len(MODE_ORDER) + 1)]
+            if not 1 <= idx <= len(MODE_ORDER):
+                return mav.MAV_RESULT_DENIED, []
+            return mav.MAV_RESULT_ACCEPTED, [self._available_mode(idx)]
         name = STREAM_BY_ID.get(mid)
-        if name is None:
-            return mav.MAV_RESULT_DENIED, []
+        if name is None or (name == "GPS_RAW_INT" and not self.cfg.gnss) or \
+                (name == "BATTERY_STATUS" and self.cfg.battery_capacity_ah is None):
+            return mav.MAV_RESULT_DENIED, []                       # not fitted
         msgs = self._build(name)
         if not msgs:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []        # no state yet
@@ -608,6 +760,33 @@ class MavlinkVehicle:
         return mav.MAVLink_autopilot_version_message(
             CAPABILITIES, c.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
             c.sysid, [0] * 18)
+
+    def _protocol_version(self):
+        """MAVLink 2 in use; MAVLink 1 is also parsed unless signing is on."""
+        return mav.MAVLink_protocol_version_message(
+            200, 200 if self.guard is not None else 100, 200, list(spec_hash()),
+            list(library_hash()))
+
+    def _available_mode(self, index: int):
+        name = MODE_ORDER[index - 1]
+        return mav.MAVLink_available_modes_message(len(MODE_ORDER), index, STANDARD_MODES[name],
+                                                   MODES[name], 0, name.encode())
+
+    def _current_mode(self):
+        c = self.commands
+        name = MODE_NAMES.get(c.mode)
+        std = STANDARD_MODES.get(name, mav.MAV_STANDARD_MODE_NON_STANDARD) if name else 0
+        intended = self._intended if self._intended is not None else c.mode
+        return mav.MAVLink_current_mode_message(std, c.mode, intended)
+
+    def _home_position(self):
+        o = self.cfg.origin
+        lat, lon, alt = self.commands.home or (o.lat, o.lon, o.alt)
+        n, e, d = pymap3d.geodetic2ned(lat, lon, alt, o.lat, o.lon, o.alt)
+        return mav.MAVLink_home_position_message(
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1e3)),
+            float(n), float(e), float(d), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            int(self._vehicle_time() * 1e6))
 
     # ---- guided -----------------------------------------------------------------------------
     def _on_position_target(self, msg, via) -> None:
@@ -761,6 +940,39 @@ class MavlinkVehicle:
             via, name = self._param_queue.popleft()
             self._send(self._param_value(name), via)
 
+    # ---- battery ----------------------------------------------------------------------------
+    def _integrate_energy(self, pw: PowerSample | None) -> None:
+        """Energy drawn, from the monitor's readings (V I, held between readings)."""
+        if pw is None or pw.t_meas == self._power_t:
+            return
+        if self._power_t is not None and math.isfinite(pw.voltage * pw.current):
+            self._energy_j += pw.voltage * pw.current * max(pw.t_meas - self._power_t, 0.0)
+        self._power_t = pw.t_meas
+
+    def _battery_levels(self, pw: PowerSample) -> dict[str, bool]:
+        """Whether each battery level is reached now: remaining mAh at or below the level,
+        or the voltage below its level (non-zero) for ``FS_BATT_TIMER`` s of state time."""
+        p = self.params
+        left = p["BATT_CAPACITY"] - 1000.0 * pw.consumed_ah
+        out = {}
+        for name, tag in (("battery_low", "LOW"), ("battery_critical", "CRT")):
+            mah, volt = p[f"FS_BATT_{tag}_MAH"], p[f"FS_BATT_{tag}_VOLT"]
+            if volt > 0.0 and pw.voltage < volt:
+                since = self._low_volt_since.setdefault(name, pw.t_meas)
+            else:
+                self._low_volt_since.pop(name, None)
+                since = math.inf
+            out[name] = left <= mah or pw.t_meas - since >= p["FS_BATT_TIMER"]
+        return out
+
+    def _charge_state(self) -> int:
+        fs = self.commands.failsafes
+        if "battery_critical" in fs:
+            return mav.MAV_BATTERY_CHARGE_STATE_CRITICAL
+        if "battery_low" in fs:
+            return mav.MAV_BATTERY_CHARGE_STATE_LOW
+        return mav.MAV_BATTERY_CHARGE_STATE_OK
+
     # ---- failsafes --------------------------------------------------------------------------
     def _failsafe_conditions(self, now: float) -> dict[str, bool]:
         s, p = self.state, self.params
@@ -768,17 +980,19 @@ class MavlinkVehicle:
         if s is None:
             return {"gcs": gcs, "sensor": True, "beacon": True}
         t_fix = s.last_beacon_fix if math.isfinite(s.last_beacon_fix) else self._t_armed_state
-        return {"gcs": gcs, "sensor": not (s.ins_alive and s.depth_alive),
-                "beacon": s.t - t_fix > p["FS_BCN_TIMEOUT"]}
+        out = {"gcs": gcs, "sensor": not (s.ins_alive and s.depth_alive),
+               "beacon": s.t - t_fix > p["FS_BCN_TIMEOUT"]}
+        if self.cfg.battery_capacity_ah is not None and s.power is not None:
+            out.update(self._battery_levels(s.power))
+        return out
 
     def _failsafes(self, now: float) -> None:
         c = self.commands
         if not c.armed:
             return
-        act = {"gcs": "FS_GCS_ACT", "sensor": "FS_SENS_ACT", "beacon": "FS_BCN_ACT"}
         for name, on in self._failsafe_conditions(now).items():
             if on and name not in c.failsafes:
-                action = int(round(self.params[act[name]]))
+                action = int(round(self.params[FAILSAFE_ACT[name]]))
                 c.failsafes[name] = action
                 self.report(f"Failsafe: {FAILSAFE_TEXT[name]}: {FS_ACTION_NAMES[action]}",
                             mav.MAV_SEVERITY_CRITICAL)
@@ -786,7 +1000,7 @@ class MavlinkVehicle:
                 if mode is not None and not (mode == MODES["POSHOLD"]
                                              and c.mode == MODES["SURFACE"]):
                     self._enter_mode(mode)
-            elif not on and name in c.failsafes:
+            elif not on and name in c.failsafes and name not in BATTERY_LATCHED:
                 del c.failsafes[name]
                 self.report(f"Failsafe cleared: {FAILSAFE_TEXT[name]}", mav.MAV_SEVERITY_NOTICE)
 
@@ -838,30 +1052,85 @@ class MavlinkVehicle:
         return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC,
                                              base, c.mode, status, 3)
 
+    def sensor_bits(self) -> int:
+        """The sensors fitted (SYS_STATUS present = enabled)."""
+        bits = BASE_BITS
+        if self.cfg.gnss:
+            bits |= GPS_BIT
+        if self.cfg.battery_capacity_ah is not None:
+            bits |= BATTERY_BIT
+        return bits
+
     def _health(self) -> int:
         s = self.state
-        bits = SENSOR_BITS
+        bits = self.sensor_bits()
         if s is None:
             return 0
         if not s.ins_alive:
             bits &= ~INS_BITS
         if not s.depth_alive:
             bits &= ~DEPTH_BIT
-        if not s.beacon_alive or "beacon" in self.commands.failsafes:
-            bits &= ~BEACON_BIT
+        if not s.gnss_alive:                 # no fix: under water (or not yet acquired)
+            bits &= ~GPS_BIT
+        if s.power is None or {"battery_low", "battery_critical"} & set(self.commands.failsafes):
+            bits &= ~BATTERY_BIT
         if not s.observer_converged:
             bits &= ~OBSERVER_BIT
         if self._prearm_failures():
             bits &= ~PREARM_BIT
         return bits
 
+    def _battery_fields(self) -> tuple[int, int, int]:
+        """SYS_STATUS voltage_battery (mV), current_battery (cA), battery_remaining (%):
+        unknown (UINT16_MAX, -1, -1) without a reading."""
+        pw = self.state.power if self.state is not None else None
+        if pw is None:
+            return UINT16_MAX, -1, -1
+        return (_clip_int(pw.voltage * 1000, 0, UINT16_MAX - 1), _clip_int(pw.current * 100, 0, 32767),
+                _clip_int(pw.remaining * 100, 0, 100))
+
     def _sys_status(self):
         n = self.counters
+        bits = self.sensor_bits()
         return mav.MAVLink_sys_status_message(
-            SENSOR_BITS, SENSOR_BITS, self._health(), 0, 0xFFFF, -1, -1, 0,
+            bits, bits, self._health(), 0, *self._battery_fields(), 0,
             min(n["bad_data"], 0xFFFF), min(n["signing_rejected"], 0xFFFF),
             min(n["handler_errors"], 0xFFFF), min(n["tx_errors"], 0xFFFF),
             min(n["bad_signature"] + n["replayed"] + n["stale_stream"], 0xFFFF))
+
+    def _gps_raw(self):
+        """The receiver's last fix while fixes arrive (3D fix), else no fix (at the last
+        position known, as receivers report). Accuracy from the fix's stated sigma."""
+        s = self.state
+        fix = s.gnss
+        if fix is None:
+            return mav.MAVLink_gps_raw_int_message(int(self._vehicle_time() * 1e6),
+                                                   mav.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, UINT16_MAX,
+                                                   UINT16_MAX, UINT16_MAX, UINT16_MAX, 255)
+        o = self.cfg.origin
+        lat, lon, _ = pymap3d.ned2geodetic(float(fix.position[0]), float(fix.position[1]), 0.0,
+                                           o.lat, o.lon, o.alt)
+        kind = mav.GPS_FIX_TYPE_3D_FIX if s.gnss_alive else mav.GPS_FIX_TYPE_NO_FIX
+        return mav.MAVLink_gps_raw_int_message(
+            int(fix.t_meas * 1e6), kind, _clip_int(lat * 1e7, -900000000, 900000000),
+            _clip_int(lon * 1e7, -1800000000, 1800000000), _clip_int(o.alt * 1e3, -2**31, 2**31 - 1),
+            UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 255, 0,
+            _clip_int(fix.sigma * 1000, 0, 2**32 - 1), 0, 0, 0, 0)
+
+    def _battery_status(self):
+        """BATTERY_STATUS of the one battery: total voltage in cell 0 (cells not measured),
+        current, charge and energy drawn, remaining, charge state."""
+        pw = self.state.power
+        cells = [_clip_int(pw.voltage * 1000, 0, UINT16_MAX - 1)] + [UINT16_MAX] * 9
+        left_s = 0
+        if pw.current > 0.0 and self.cfg.battery_capacity_ah is not None:
+            left_s = _clip_int(3600.0 * (self.cfg.battery_capacity_ah - pw.consumed_ah)
+                               / pw.current, 0, 2**31 - 1)
+        return mav.MAVLink_battery_status_message(
+            0, mav.MAV_BATTERY_FUNCTION_ALL, mav.MAV_BATTERY_TYPE_LION, 32767, cells,
+            _clip_int(pw.current * 100, 0, 32767), _clip_int(pw.consumed_ah * 1000, 0, 2**31 - 1),
+            _clip_int(self._energy_j / 100.0, 0, 2**31 - 1), _clip_int(pw.remaining * 100, 0, 100),
+            left_s, self._charge_state(), [0] * 4, 0, 0)
 
     def _mission_current(self, seq: int | None = None):
         c, s = self.commands, self.state
@@ -895,14 +1164,18 @@ class MavlinkVehicle:
         if name == "MISSION_CURRENT":
             return [self._mission_current()]
         if name == "HOME_POSITION":
-            o = self.cfg.origin
-            return [mav.MAVLink_home_position_message(
-                int(round(o.lat * 1e7)), int(round(o.lon * 1e7)), int(round(o.alt * 1e3)),
-                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                int(self.wall_clock() * 1e6))]
+            return [self._home_position()]
+        if name == "CURRENT_MODE":
+            return [self._current_mode()]
+        if name == "AVAILABLE_MODES_MONITOR":
+            return [mav.MAVLink_available_modes_monitor_message(0)]   # the set never changes
         s = self.state
         if s is None:
             return []
+        if name == "GPS_RAW_INT":
+            return [self._gps_raw()] if self.cfg.gnss else []
+        if name == "BATTERY_STATUS":
+            return [self._battery_status()] if s.power is not None else []
         ms = self._boot_ms()
         eta, nu = s.eta, s.nu
         if name == "ATTITUDE":
