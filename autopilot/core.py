@@ -29,7 +29,7 @@ from autopilot.observers.base import Estimate, Observer
 from vehicle.messages import SensorSample
 from vehicle.thrusters import ThrusterGeometry
 
-_RANK = {"ins": 0, "depth": 1, "beacon": 2, "gnss": 3}
+_RANK = {"ins": 0, "depth": 1, "beacon": 2, "gnss": 3, "power": 4}   # power: the observers ignore it
 
 
 def canonical_order(samples: list[SensorSample]) -> list[SensorSample]:

@@ -1,4 +1,5 @@
-"""Scenario metrics (metrics.json): tracking error, attitude error, effort, saturation."""
+"""Scenario metrics (metrics.json): tracking error, attitude error, effort, saturation, and the
+battery (when the plant has one: the closed-loop log's battery columns, truth at the ticks)."""
 from __future__ import annotations
 
 import numpy as np
@@ -82,6 +83,10 @@ def closed_loop_metrics(sc: Scenario, res: ClosedLoopResult) -> dict:
             "rejected_fixes": res.rejected_fixes,
             "rejected_samples": res.rejected_samples,
         })
+    if "battery_remaining" in log:               # batch/closed_loop.py: the pack's true state
+        m["final_battery_remaining"] = float(log["battery_remaining"][-1])     # 0..1
+        m["min_battery_voltage"] = float(np.min(log["battery_voltage"]))       # V, terminal
+        m["max_battery_current"] = float(np.max(log["battery_current"]))       # A
     if "theta_hat" in log:
         th = log["theta_hat"]
         m["theta_hat_final"] = [float(x) for x in th[-1]]

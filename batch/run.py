@@ -22,7 +22,7 @@ def build_plant(sc: Scenario) -> Plant:
 
 def run_scenario(sc: Scenario, progress: Callable[[float], None] | None = None) -> SimResult:
     plant = build_plant(sc)
-    sensors = build_sensors(sc.sensors, sc.seed) if sc.sensors is not None else {}
+    sensors = build_sensors(sc.sensors, sc.seed, plant.battery) if sc.sensors is not None else {}
     return simulate(plant, sc.duration, sc.command, sensors, progress=progress)
 
 

@@ -134,9 +134,9 @@ def _dry_build(sc: Scenario) -> None:
     from autopilot.factory import build_autopilot
     from batch.run import build_plant
     try:
-        build_plant(sc)
+        plant = build_plant(sc)
         if sc.sensors is not None:
-            build_sensors(sc.sensors, sc.seed)
+            build_sensors(sc.sensors, sc.seed, plant.battery)
         if sc.controller is not None:
             build_autopilot(sc, MemoryLog())
     except ConfigError:

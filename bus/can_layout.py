@@ -11,8 +11,10 @@ carries them. All signals are Intel (little endian) byte order.
 Ids: ``base id + vehicle``, vehicle 0..15 in the low 4 bits. The DBC lists the frames of
 vehicle 0; the codec loads it with ``frame_id_mask = 0x7F0``. ``python -m bus.can_layout
 --vehicle 3`` writes the DBC of vehicle 3 for a bus analyser. Lower id wins arbitration, so
-control > thrusters > tick > INS > depth > beacon > GNSS (the GNSS fix is the slowest and the
-most latency-tolerant: 1 Hz, only at the surface). Control goes both ways, so each sender role
+control > thrusters > tick > INS > depth > beacon > GNSS > power (the GNSS fix is slow and
+latency-tolerant: 1 Hz, only at the surface; the battery monitor's reading, 2 Hz, is not used
+by the control loop at all). The power frame is at 0x240, not 0x238: the GNSS frames of vehicles
+0..15 take 0x230..0x23F. Control goes both ways, so each sender role
 has its own control id: two nodes never transmit one id (a CAN rule) and a listener never
 sees the parts of two senders interleaved.
 
@@ -33,7 +35,7 @@ What the receiver reconstructs:
 - time: ``u32`` at 1e-4 s (0 .. 429 496.7295 s, 119 h), error <= 5e-5 s.
 - thrusters ``tick``: 24 bits, unwrapped the same way (exact below 2^24 = 16.7 M ticks,
   93 h at 50 Hz, and beyond for a receiver that saw the earlier ticks).
-- tick ``n_ins`` / ``n_depth`` / ``n_beacon`` / ``n_gnss``: cumulative counts sent modulo 256 and
+- tick ``n_ins`` / ``n_depth`` / ``n_beacon`` / ``n_gnss`` / ``n_power``: cumulative counts sent modulo 256 and
   unwrapped against the previous tick (exact while fewer than 256 samples of a kind are sent
   between two received ticks).
 - ``version``: carried in the control frame (and as the DBC attribute ``ProtocolVersion``);
@@ -62,7 +64,7 @@ Layout (bits after byte 0; resolution = DBC scale; range = what the raw integer 
 | | 0 | n_ins, n_depth, n_beacon | u8 each, mod 256 | 1 | unwrapped |
 | | 1 | t | u32 | 1e-4 s | 0..429 496.7295 s |
 | | 1 | final | 1 bit | | 0/1 |
-| | 1 | n_gnss | u8, mod 256 | 1 | unwrapped (part 0 is full) |
+| | 1 | n_gnss, n_power | u8 each, mod 256 | 1 | unwrapped (part 0 is full) |
 | ins 0x200, 5 parts | 0 | t_meas | u32 | 1e-4 s | 0..429 496.7295 s |
 | | 0 | position_dr z | int24 | 1 mm | -8 388.608..8 388.607 m |
 | | 1 | euler phi, theta, psi | int18 each | 2.5e-5 rad | -3.2768..3.276775 rad |
@@ -79,10 +81,16 @@ Layout (bits after byte 0; resolution = DBC scale; range = what the raw integer 
 | | 0 | sigma | u24 | 1 mm | 0..16 777.215 m |
 | | 1 | position x, y | int28 each | 1 mm | -134 217.728..134 217.727 m |
 | | 2 | position z | int24 | 1 mm | -8 388.608..8 388.607 m |
+| power 0x240, 2 parts | 0 | t_meas | u32 | 1e-4 s | 0..429 496.7295 s |
+| | 0 | voltage | u16 | 1 mV | 0..65.535 V |
+| | 1 | current | u16 | 0.01 A | 0..655.35 A |
+| | 1 | consumed_ah | u24 | 1e-4 Ah | 0..1 677.7215 Ah |
+| | 1 | remaining | u16 | 1e-4 | 0..6.5535 (wire: 0..1) |
 
-Frames per message: INS 5, beacon 3, GNSS 3, tick 2, control 2, thrusters 2 (n_thr <= 4) or 3
+Frames per message: INS 5, beacon 3, GNSS 3, power 2, tick 2, control 2, thrusters 2 (n_thr <= 4) or 3
 (5..8), depth 1. The wire spec's ranges are wider for some fields (omega +-10 rad/s fits;
-positions +-1e6 m, depth 12 000 m and thrust +-1e4 N do not): a value the CAN layout cannot
+positions +-1e6 m, depth 12 000 m, thrust +-1e4 N, and a power sample's 1000 V, 1000 A and
+1e4 Ah do not): a value the CAN layout cannot
 hold is an encode error, not a wrap. 1..8 thrusters are supported; sender and receiver must
 agree on n_thr (a mismatch shows as ``incomplete``).
 """
@@ -191,7 +199,8 @@ LAYOUT: dict[str, Frame] = {f.kind: f for f in (
          Sig("n_depth", "n_depth", 0, 8, False, 1, wrap=True),
          Sig("n_beacon", "n_beacon", 0, 8, False, 1, wrap=True)),
         (_t(), Sig("final", "final", 0, 1, False, 1),
-         Sig("n_gnss", "n_gnss", 0, 8, False, 1, wrap=True))),
+         Sig("n_gnss", "n_gnss", 0, 8, False, 1, wrap=True),
+         Sig("n_power", "n_power", 0, 8, False, 1, wrap=True))),
         "Lockstep tick: cumulative sample counts modulo 256, unwrapped by the receiver"),
     Frame("ins", 0x200, ("PLANT",), (
         (_t("t_meas"), _mm("pos_z", "position_dr", 2, 24)),
@@ -214,6 +223,13 @@ LAYOUT: dict[str, Frame] = {f.kind: f for f in (
         (_mm("pos_z", "position", 2, 24),)),
         "GNSS fix (at the surface only): NED position at t_meas about the vehicle's origin "
         "and its stated horizontal 1-sigma"),
+    Frame("power", 0x240, ("PLANT",), (
+        (_t("t_meas"), Sig("voltage", "voltage", 0, 16, False, 1e-3, "V")),
+        (Sig("current", "current", 0, 16, False, 0.01, "A"),
+         Sig("consumed_ah", "consumed_ah", 0, 24, False, 1e-4, "Ah"),
+         Sig("remaining", "remaining", 0, 16, False, 1e-4))),
+        "Battery monitor: terminal voltage, current drawn, charge drawn since the start and "
+        "the state of charge the monitor estimates (0..1)"),
 )}
 
 NETWORK_COMMENT = (

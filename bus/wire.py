@@ -22,9 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, PlantState, ThrusterCommand
+from vehicle.messages import (BeaconFix, DepthSample, GnssFix, InsSample, PlantState, PowerSample,
+                              ThrusterCommand)
 
-VERSION = 2          # 2: the gnss message, and n_gnss in the tick (a version-1 node is refused)
+# 2: the gnss message, and n_gnss in the tick; 3: the power message (battery monitor), and
+# n_power in the tick (a node of another version is refused)
+VERSION = 3
 HEADER = struct.Struct("<BBBBId")
 MAX_THRUSTERS = 8
 
@@ -40,10 +43,10 @@ class WireError(ValueError):
 @dataclass(frozen=True)
 class Tick:
     """Lockstep tick k: the plant has integrated to ``t`` and has sent, since the start,
-    ``n_ins`` / ``n_depth`` / ``n_beacon`` / ``n_gnss`` samples (cumulative, so a receiver
-    knows when it has all of them). ``final`` marks the last tick of the run. (``n_gnss``
-    comes after ``final`` in the dataclass so that positional constructions keep their
-    meaning; on the wire it follows ``n_beacon``.)"""
+    ``n_ins`` / ``n_depth`` / ``n_beacon`` / ``n_gnss`` / ``n_power`` samples (cumulative, so
+    a receiver knows when it has all of them). ``final`` marks the last tick of the run.
+    (``n_gnss`` and ``n_power`` come after ``final`` in the dataclass so that positional
+    constructions keep their meaning; on the wire they follow ``n_beacon``.)"""
 
     t: float
     tick: int
@@ -52,6 +55,7 @@ class Tick:
     n_beacon: int
     final: bool = False
     n_gnss: int = 0
+    n_power: int = 0
     seq: int = 0
     vehicle: int = 0
     kind: str = "tick"
@@ -112,6 +116,10 @@ SPECS: dict[str, Spec] = {s.kind: s for s in (
     Spec("gnss", 8, GnssFix, "t_meas", (
         Field("position", 3, "m", -_BIG, _BIG), Field("sigma", 1, "m", 0.0, 1000.0)),
         "sensors/gnss"),
+    Spec("power", 9, PowerSample, "t_meas", (
+        Field("voltage", 1, "V", 0.0, 1000.0), Field("current", 1, "A", 0.0, 1000.0),
+        Field("consumed_ah", 1, "Ah", 0.0, 1e4), Field("remaining", 1, "", 0.0, 1.0)),
+        "sensors/power"),
     Spec("thrusters", 4, ThrusterCommand, "t", (
         Field("tick", 1, "", 0, 2 ** 40, integer=True), Field("thrust", "thr", "N", -1e4, 1e4)),
         "actuators/thrusters"),
@@ -124,7 +132,8 @@ SPECS: dict[str, Spec] = {s.kind: s for s in (
     Spec("tick", 6, Tick, "t", (
         Field("tick", 1, "", 0, 2 ** 40, integer=True), Field("n_ins", 1, "", 0, 2 ** 40, integer=True),
         Field("n_depth", 1, "", 0, 2 ** 40, integer=True), Field("n_beacon", 1, "", 0, 2 ** 40, integer=True),
-        Field("n_gnss", 1, "", 0, 2 ** 40, integer=True), Field("final", 1, "", 0, 1, integer=True)),
+        Field("n_gnss", 1, "", 0, 2 ** 40, integer=True), Field("n_power", 1, "", 0, 2 ** 40, integer=True),
+        Field("final", 1, "", 0, 1, integer=True)),
         "sim/tick"),
     Spec("control", 7, Control, "t", (
         Field("event", 1, "", 1, 4, integer=True), Field("role", 1, "", 1, 2, integer=True),
@@ -132,7 +141,7 @@ SPECS: dict[str, Spec] = {s.kind: s for s in (
         "sim/control"),
 )}
 BY_TYPE = {s.type_id: s for s in SPECS.values()}
-SAMPLE_KINDS = ("ins", "depth", "beacon", "gnss")
+SAMPLE_KINDS = ("ins", "depth", "beacon", "gnss", "power")
 
 
 def spec_of(msg: Any) -> Spec:

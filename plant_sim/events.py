@@ -9,8 +9,11 @@ never the autopilot:
 | sensor_dropout    | ``sensor``'s extra dropout = ``probability``        | extra dropout 0          |
 | thruster_failure  | ``plant.thruster_mask[thruster] = 0``              | mask back to 1           |
 | current_change    | ``plant.current.change(B, b_max, velocity_ned)``   | (instantaneous)          |
+| battery_drain     | ``plant.battery.drain(...)``: ``fraction`` of the  | (instantaneous)          |
+|                   | capacity or ``ah``, once (stops at empty)          |                          |
 
-(the sensor hooks are described in ``sensors/base.py``, the mask in ``plant_sim/plant.py``).
+(the sensor hooks are described in ``sensors/base.py``, the mask in ``plant_sim/plant.py``, the
+battery in ``vehicle/battery.py``).
 
 The events are read through their attributes only (``PlantEvent`` below: the dataclasses of
 ``ground.missions.scripted`` fit it), so the plant never imports the ground station.
@@ -31,7 +34,9 @@ from typing import Iterable, Protocol, Sequence
 
 import numpy as np
 
-PLANT_KINDS = ("beacon_outage", "current_change", "thruster_failure", "sensor_dropout")
+PLANT_KINDS = ("beacon_outage", "current_change", "thruster_failure", "sensor_dropout",
+               "battery_drain")
+INSTANT_KINDS = ("current_change", "battery_drain")     # applied once at t, no end
 SENSORS = ("ins", "depth", "beacon")
 TOL = 1e-9                     # s, an event at t is due at a plant time >= t - TOL
 
@@ -43,7 +48,8 @@ class EventError(ValueError):
 class PlantEvent(Protocol):
     """What the schedule reads of an event. Type-specific attributes: ``B``, ``b_max``,
     ``velocity_ned`` (current_change; None = unchanged), ``thruster`` (index) and optionally
-    ``thruster_name`` (thruster_failure), ``sensor`` and ``probability`` (sensor_dropout)."""
+    ``thruster_name`` (thruster_failure), ``sensor`` and ``probability`` (sensor_dropout),
+    ``fraction`` or ``ah`` (battery_drain: one of them, the other None)."""
 
     kind: str
     t: float
@@ -85,6 +91,9 @@ def _describe(ev: PlantEvent) -> str:
         return f"{ev.sensor} dropout p = {ev.probability:g}"
     if k == "beacon_outage":
         return "beacon outage"
+    if k == "battery_drain":
+        fr, ah = getattr(ev, "fraction", None), getattr(ev, "ah", None)
+        return "battery drained by " + (f"{fr:g} of its capacity" if fr is not None else f"{ah:g} Ah")
     parts = []
     for key in ("B", "b_max", "velocity_ned"):
         v = getattr(ev, key, None)
@@ -104,7 +113,7 @@ class EventSchedule:
         edges = []
         for i, ev in enumerate(self.events):
             edges.append(_Edge(float(ev.t), True, i, ev))
-            if ev.kind != "current_change" and math.isfinite(ev.end):
+            if ev.kind not in INSTANT_KINDS and math.isfinite(ev.end):
                 edges.append(_Edge(float(ev.end), False, i, ev))
         self._edges = sorted(edges, key=lambda e: (e.at, e.start, e.index))
         self._next = 0
@@ -144,6 +153,16 @@ class EventSchedule:
                 if key != "velocity_ned" and np.any(a < 0):
                     raise EventError(f"{name}: {key} must be >= 0, got {v!r}")
             return
+        if kind == "battery_drain":
+            fr, ah = getattr(ev, "fraction", None), getattr(ev, "ah", None)
+            if (fr is None) == (ah is None):
+                raise EventError(f"{name}: needs either fraction (of the capacity) or ah, "
+                                 f"not {'both' if fr is not None else 'neither'}")
+            if fr is not None and not (isinstance(fr, (int, float)) and 0 < fr <= 1):
+                raise EventError(f"{name}: fraction must be in (0, 1], got {fr!r}")
+            if ah is not None and not (isinstance(ah, (int, float)) and math.isfinite(ah) and ah > 0):
+                raise EventError(f"{name}: ah must be a finite charge > 0 Ah, got {ah!r}")
+            return
         if not (isinstance(end, (int, float)) and end > t):
             raise EventError(f"{name}: must end after it starts (end {end!r} s)")
         if kind == "sensor_dropout":
@@ -181,6 +200,9 @@ class EventSchedule:
                 if ev.thruster >= n:
                     raise EventError(f"{self._name(i, ev)}: thruster index {ev.thruster} but the "
                                      f"vehicle has {n} thrusters (0..{n - 1})")
+            if ev.kind == "battery_drain" and getattr(plant, "battery", None) is None:
+                raise EventError(f"{self._name(i, ev)}: the plant has no battery (the vehicle file "
+                                 f"has no battery: section, or the actuator is ideal)")
             sensor = self._sensor(ev)
             if sensor is not None and sensor not in sensors:
                 notes.append(f"{self._name(i, ev)}: no {sensor} sensor in this run: no effect")
@@ -231,6 +253,12 @@ class EventSchedule:
             mask[ev.thruster] = 0.0 if start else 1.0
             plant.thruster_mask = mask
             return f"{head}: {desc} " + ("failed" if start else "restored")
+        if ev.kind == "battery_drain":
+            bat = plant.battery
+            fr = getattr(ev, "fraction", None)
+            before = bat.soc
+            bat.drain(fr * bat.cfg.capacity_ah if fr is not None else ev.ah)
+            return f"{head}: {desc} (state of charge {before:.3f} -> {bat.soc:.3f})"
         plant.current.change(B=getattr(ev, "B", None), b_max=getattr(ev, "b_max", None),
                              velocity_ned=getattr(ev, "velocity_ned", None))
         return f"{head}: {desc}"

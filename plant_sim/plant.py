@@ -9,6 +9,12 @@ per thruster; ``step`` multiplies the command by it before the integrator, so a 
 produces no force whatever it is commanded (with a lag, its force decays with the lag's time
 constant). The plant applies it, not the autopilot. All ones (the default) skips the product:
 the no-failure path is the computation it always was.
+
+Battery (``vehicle.battery``): a vehicle with a ``battery:`` section and thrusters gets
+``plant.battery``, stepped after each RK4 step with the thrust the thrusters apply at its end
+(the lagged, saturated, masked thrust state), so the plant process and the in-process loop
+drain it alike; it does not act on the dynamics. The ideal 6-DOF actuator has no thrusters to
+draw power: ``battery`` is None there, as for a vehicle without a battery.
 """
 from __future__ import annotations
 
@@ -16,6 +22,7 @@ import math
 
 import numpy as np
 
+from vehicle.battery import Battery
 from vehicle.kinematics import quat_from_euler, quat_to_euler
 from vehicle.messages import PlantState
 from vehicle.model import VehicleModel
@@ -49,6 +56,8 @@ class Plant:
         self._n_thr = 0 if self.ideal else thr.n
         self._mask = np.ones(self._n_thr)
         self._masked = False                 # any thruster failed (else step skips the product)
+        bat = model.params.battery
+        self.battery = None if (bat is None or self.ideal) else Battery(bat, thr.f_max, thr.f_min)
         self.reset()
 
     @property
@@ -95,6 +104,8 @@ class Plant:
                                 f"(command {u})")
         self.x = xn
         self._u = u                 # as applied (masked); rk4_step rejected a non-finite u
+        if self.battery is not None:
+            self.battery.step(xn[13:], self.dt)       # the thrust applied (module doc)
         self.current.step(self.dt)
         self._k += 1
         self.t = self._t0 + self._k * self.dt     # no accumulated round-off

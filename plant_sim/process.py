@@ -11,9 +11,9 @@ Clocks (see ../hil/protocol.md for the lockstep contract):
   the control period, repeat. Deterministic; as fast as the two processes allow.
 
 ``--mission FILE`` (a scripted mission, configs/missions/*.yaml): the plant applies the
-mission's plant events (beacon outage, current change, thruster failure, sensor dropout; see
-plant_sim/events.py) after each step, as ``simulate(..., events=...)`` does; each transition is
-logged and listed in plant_stats.json["events"].
+mission's plant events (beacon outage, current change, thruster failure, sensor dropout,
+battery drain; see plant_sim/events.py) after each step, as ``simulate(..., events=...)`` does;
+each transition is logged and listed in plant_stats.json["events"].
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from bus.inbox import Inbox
 from bus.transport import open_transport
-from bus.wire import AUTOPILOT, END, PLANT, READY, START, Codec, Control, Tick
+from bus.wire import AUTOPILOT, END, PLANT, READY, SAMPLE_KINDS, START, Codec, Control, Tick
 from hil.clock import DeadlineScheduler, Histogram
 from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
 from hil.log import ChunkedLog
@@ -55,7 +55,7 @@ class PlantProcess:
         self.pa = pa
         sc = self.sc = pa.scenario
         self.plant: Plant = build_plant(sc)
-        self.sensors = build_sensors(sc.sensors, sc.seed)
+        self.sensors = build_sensors(sc.sensors, sc.seed, self.plant.battery)
         self.suite = SensorSuite(self.sensors)
         self.events = events if events is not None else EventSchedule()
         for note in self.events.check(self.plant, self.sensors):
@@ -70,7 +70,7 @@ class PlantProcess:
         self.log = ChunkedLog(pa.out, "plant", chunk_rows=pa.chunk_rows)
         self.u = np.zeros(self.plant.n_u)
         self.cmd_t = float("nan")                     # time of the command held (its tick's t)
-        self.published = {k: 0 for k in ("ins", "depth", "beacon", "gnss")}
+        self.published = {k: 0 for k in SAMPLE_KINDS}
         self.cmd_timeouts = 0
         self.commands = 0
         self.stale_commands = 0
@@ -101,6 +101,11 @@ class PlantProcess:
         p = self.plant
         self.log.append(t=p.t, x=p.x.copy(), u=self.u.copy(), b=p.current.b.copy(),
                         cmd_t=self.cmd_t)
+
+    def _tick(self, k: int, final: bool = False) -> Tick:
+        n = self.published
+        return Tick(t=self.plant.t, tick=k, n_ins=n["ins"], n_depth=n["depth"], n_beacon=n["beacon"],
+                    n_gnss=n["gnss"], n_power=n["power"], final=final)
 
     def _apply_events(self) -> None:
         """The scripted events due by now (after a step, before the sensors are polled)."""
@@ -187,6 +192,7 @@ class PlantProcess:
                                if k == "gnss" else {})}
                         for k, s in self.sensors.items()},
             "events": self.events.records(),
+            "battery": self._battery_stats(),
             "rx": self.inbox.counters(),
             "sensor_to_command_ms": {"p50": 1e3 * self.latency.percentile(50),
                                      "p99": 1e3 * self.latency.percentile(99),
@@ -195,6 +201,13 @@ class PlantProcess:
         }
         (self.pa.out / "plant_stats.json").write_text(json.dumps(out, indent=2, default=float))
         return out
+
+    def _battery_stats(self) -> dict | None:
+        b = self.plant.battery
+        if b is None:
+            return None
+        return {"consumed_ah": b.consumed_ah, "remaining": b.soc, "voltage": b.voltage,
+                "current": b.current, "capacity_ah": b.cfg.capacity_ah, "overload_steps": b.n_overload}
 
     # -- lockstep ----------------------------------------------------------------------------
     def _wait_command(self, k: int, tick: Tick) -> ThrusterCommand:
@@ -224,9 +237,7 @@ class PlantProcess:
         k = 0
         step = 0
         while step < self.n_steps and not self._stop:
-            tick = Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
-                        n_depth=self.published["depth"], n_beacon=self.published["beacon"],
-                        n_gnss=self.published["gnss"])
+            tick = self._tick(k)
             self._publish(tick)
             self._take_command(self._wait_command(k, tick), time.monotonic())
             for _ in range(min(self.every, self.n_steps - step)):
@@ -238,9 +249,7 @@ class PlantProcess:
                 if step % self.pa.truth_every == 0:
                     self._publish(self.plant.state)
             k += 1
-        self._publish(Tick(t=self.plant.t, tick=k, n_ins=self.published["ins"],
-                             n_depth=self.published["depth"], n_beacon=self.published["beacon"],
-                             n_gnss=self.published["gnss"], final=True))
+        self._publish(self._tick(k, final=True))
 
     # -- realtime ----------------------------------------------------------------------------
     def _realtime(self, t0: float) -> None:
@@ -290,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--truth-every", type=int, default=20, help="publish truth every N plant steps")
     ap.add_argument("--mission", type=Path, default=None,
                     help="scripted mission YAML whose plant events (beacon outage, current change, "
-                         "thruster failure, sensor dropout) the plant applies")
+                         "thruster failure, sensor dropout, battery drain) the plant applies")
     args = ap.parse_args(argv)
     pa = load_for_process(args, "plant")
     if pa is None:

@@ -19,9 +19,10 @@ from bus.can_layout import FRAME_ID_MASK, LAYOUT, VEHICLE_MASK, dbc_text
 from bus.can_transport import CanTransport, LoopbackCanServer
 from bus.inbox import Inbox
 from bus.transport import TransportConfig
-from vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, PlantState, ThrusterCommand
+from vehicle.messages import (BeaconFix, DepthSample, GnssFix, InsSample, PlantState, PowerSample,
+                              ThrusterCommand)
 
-ALL = ("ins", "depth", "beacon", "gnss", "thrusters", "tick", "control")
+ALL = ("ins", "depth", "beacon", "gnss", "power", "thrusters", "tick", "control")
 
 
 # -- helpers ----------------------------------------------------------------------------
@@ -94,11 +95,15 @@ def random_message(kind, rng, n_thr=4, edge=None):
         return BeaconFix(t, 0.0, arr("position", 3), vals["sigma"][0])
     if kind == "gnss":
         return GnssFix(t, 0.0, arr("position", 3), vals["sigma"][0])
+    if kind == "power":
+        return PowerSample(t, 0.0, vals["voltage"][0], vals["current"][0], vals["consumed_ah"][0],
+                           vals["remaining"][0])
     if kind == "thrusters":
         return ThrusterCommand(t, vals["tick"][0] % 2 ** 24, arr("thrust", n_thr))
     if kind == "tick":
         return wire.Tick(t, vals["tick"][0], vals["n_ins"][0] % 256, vals["n_depth"][0] % 256,
-                         vals["n_beacon"][0] % 256, bool(vals["final"][0]), vals["n_gnss"][0] % 256)
+                         vals["n_beacon"][0] % 256, bool(vals["final"][0]), vals["n_gnss"][0] % 256,
+                         vals["n_power"][0] % 256)
     return wire.Control(t, int(np.clip(vals["event"][0], 1, 4)), int(np.clip(vals["role"][0], 1, 2)),
                         vals["pid"][0])
 
@@ -329,7 +334,7 @@ def pair(server):
         return t
 
     plant = make(["thrusters", "control"])
-    auto = make(["ins", "depth", "beacon", "gnss", "tick", "control"])
+    auto = make(["ins", "depth", "beacon", "gnss", "power", "tick", "control"])
     try:
         yield plant, auto, make
     finally:
@@ -346,10 +351,11 @@ def test_every_kind_round_trips_through_the_server(pair):
         by_kind[k].sort(key=lambda m: getattr(m, wire.SPECS[k].time_attr))
     # lockstep counters grow: tick k, cumulative sample counts (crossing 256)
     by_kind["tick"] = [dataclasses.replace(m, tick=1000 + i, n_ins=200 + 60 * i, n_depth=12 * i,
-                                           n_beacon=i, n_gnss=3 * i) for i, m in enumerate(by_kind["tick"])]
+                                           n_beacon=i, n_gnss=3 * i, n_power=100 * i)
+                        for i, m in enumerate(by_kind["tick"])]
     by_kind["thrusters"] = [dataclasses.replace(m, tick=2 ** 24 - 2 + i)
                             for i, m in enumerate(by_kind["thrusters"])]
-    for k in ("ins", "depth", "beacon", "gnss", "tick"):
+    for k in ("ins", "depth", "beacon", "gnss", "power", "tick"):
         for m in by_kind[k]:
             plant.publish(m)
     for m in by_kind["thrusters"]:
@@ -360,14 +366,14 @@ def test_every_kind_round_trips_through_the_server(pair):
         plant.publish(a)
         auto.publish(b)
     got_a, got_p = [], []
-    wait_for(lambda: (got_a.extend(auto.inbox.drain()), len(got_a) >= 5 * 5 + 3)[1], 5,
-             f"autopilot got 28 messages, counters {auto.inbox.counters()}")
+    wait_for(lambda: (got_a.extend(auto.inbox.drain()), len(got_a) >= 6 * 5 + 3)[1], 5,
+             f"autopilot got 33 messages, counters {auto.inbox.counters()}")
     wait_for(lambda: (got_p.extend(plant.inbox.drain()), len(got_p) >= 5 + 3)[1], 5,
              f"plant got 8 messages, counters {plant.inbox.counters()}")
     time.sleep(0.1)
     got_a += auto.inbox.drain()
     got_p += plant.inbox.drain()
-    for k in ("ins", "depth", "beacon", "gnss", "tick"):
+    for k in ("ins", "depth", "beacon", "gnss", "power", "tick"):
         rx = [m for m in got_a if m.kind == k]
         assert len(rx) == 5
         for i, (a, b) in enumerate(zip(by_kind[k], rx)):

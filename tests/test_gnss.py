@@ -44,9 +44,11 @@ def _run(sensor, duration: float, depth=lambda t: 0.1, dt: float = 0.01) -> list
 
 
 def _field(**over) -> Section:
-    """The field suite with sections replaced by ``over`` (kind -> dict merged in)."""
+    """The field suite with sections replaced by ``over`` (kind -> dict merged in), without its
+    battery monitor (it reads a plant's battery: tests/test_battery.py)."""
     data = load_sensor_config(SENSORS / "field.yaml").data
-    return Section({k: {**v, **over.get(k, {})} for k, v in data.items()}, "field.yaml")
+    return Section({k: {**v, **over.get(k, {})} for k, v in data.items() if k != "power"},
+                   "field.yaml")
 
 
 # -- the sensor --------------------------------------------------------------------------
@@ -121,9 +123,9 @@ def test_invalid_parameters_are_errors():
 def test_field_suite_is_slow_beacon_plus_gnss_and_the_thesis_suites_have_none():
     field = load_sensor_config(SENSORS / "field.yaml").data
     slow = load_sensor_config(SENSORS / "slow_beacon.yaml").data
-    assert {k: v for k, v in field.items() if k != "gnss"} == slow
+    assert {k: v for k, v in field.items() if k not in ("gnss", "power")} == slow
     assert "gnss" not in load_sensor_config(SENSORS / "default.yaml").data and "gnss" not in slow
-    g = build_sensors(load_sensor_config(SENSORS / "field.yaml"), seed=1)["gnss"]
+    g = build_sensors(_field(), seed=1)["gnss"]
     assert (g.rate_hz, g.noise_sigma, g.latency, g.max_depth, g.reacquire_s) == (1.0, 1.5, 0.1, 0.3, 5.0)
     # every key but the common ones is optional, with the model's defaults
     d = build_sensors(Section({"gnss": {}}, "x.yaml"), seed=1)["gnss"]
@@ -142,7 +144,7 @@ def test_adding_gnss_to_a_suite_changes_no_other_sensor_sample(mares):
         plant.reset(position=(3.0, 4.0, 0.1), euler=(0.0, 0.0, 0.3))
         return simulate(plant, 30.0, np.array([3.0, 0, 0, 0, 0, 0.4]), build_sensors(cfg, seed=11)).samples
     a = run(load_sensor_config(SENSORS / "slow_beacon.yaml"))
-    b = run(load_sensor_config(SENSORS / "field.yaml"))
+    b = run(_field())
     assert set(b) == set(a) | {"gnss"} and len(b["gnss"]) > 15
     for kind in a:
         assert len(a[kind]) == len(b[kind]) > 0

@@ -13,6 +13,7 @@ import pytest
 
 from batch.scenario import load_scenario
 from ground.missions import load_mission, read_plan, read_qgc_wpl, to_items
+from plant_sim import Plant
 from sensors.config import build_sensors, load_sensor_config
 from tests.conftest import ROOT
 from vehicle.config import load_yaml
@@ -72,5 +73,6 @@ def test_each_shipped_vehicle_loads(path):
 @pytest.mark.parametrize("path", SENSORS, ids=_ids)
 def test_each_shipped_sensor_suite_builds(path):
     raw = load_yaml(path)
-    built = build_sensors(load_sensor_config(path), seed=0)
+    battery = Plant(VehicleModel(load_vehicle(CONFIGS / "vehicles" / "mares.yaml"))).battery
+    built = build_sensors(load_sensor_config(path), seed=0, battery=battery)   # power reads it
     assert set(built) == {k for k, v in raw.items() if v.get("enabled", True)}

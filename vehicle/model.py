@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .battery import BatteryConfig, load_battery
 from .config import Section, load_yaml, merge
 from .dynamics import body_accel, coriolis, damping, restoring
 from .kinematics import J as J_eta
@@ -57,6 +58,7 @@ class VehicleParams:
     thrusters: ThrusterGeometry = field(repr=False)
     hull_length: float           # m, the hull as a cylinder (the sea surface, plant_sim)
     hull_diameter: float         # m
+    battery: BatteryConfig | None = field(default=None, repr=False)   # None: no battery modelled
 
     def perturbed(self, added_mass_scale: float = 1.0, drag_scale: float = 1.0,
                   diagonal_only: bool = True) -> "VehicleParams":
@@ -78,7 +80,7 @@ def load_vehicle(path: str | Path, overrides: dict | None = None) -> VehiclePara
         data = merge(data, overrides)
     top = Section(data, path.name).check_keys(
         ("name", "rigid_body", "restoring", "added_mass", "drag", "thrusters", "thruster_limits",
-         "hull"))
+         "hull", "battery"))
     for key, keys in (("rigid_body", ("mass", "r_g", "inertia")),
                       ("hull", ("length", "diameter")),
                       ("restoring", ("gravity", "buoyancy_ratio", "r_b")),
@@ -141,10 +143,11 @@ def vehicle_from_dict(data: dict, source: str = "<vehicle>") -> VehicleParams:
                                      f"got {hull_diameter:g}")
 
     thr = load_thrusters(top)
+    battery = load_battery(top.section("battery"), thr.n) if top.has("battery") else None
     W = m * grav
     params = VehicleParams(name=name, m=m, r_g=r_g, I0=I0, W=W, B=ratio * W, r_b=r_b,
                            MA_derivs=MA_derivs, D_derivs=D_derivs, thrusters=thr,
-                           hull_length=hull_length, hull_diameter=hull_diameter)
+                           hull_length=hull_length, hull_diameter=hull_diameter, battery=battery)
     lam_min = np.linalg.eigvalsh(VehicleModel(params).M).min()
     if lam_min <= 0:
         raise am.error("X_udot", f"M = M_RB + M_A is not positive definite "

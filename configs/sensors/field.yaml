@@ -1,7 +1,8 @@
 # Field suite: the sensors of the field missions. The slow_beacon.yaml suite (beacon at 1 Hz,
 # 30 % dropout, 0.5 s processing delay, range-dependent noise) plus a GNSS receiver that gives
-# fixes only at the surface (sensors/gnss.py). The thesis scenarios use default.yaml or
-# slow_beacon.yaml, which have no GNSS.
+# fixes only at the surface (sensors/gnss.py), and a battery monitor (sensors/power.py; it
+# needs a vehicle with a battery: section). The thesis scenarios use default.yaml or
+# slow_beacon.yaml, which have neither.
 ins:
   enabled: true
   rate: 50.0                 # Hz
@@ -44,3 +45,9 @@ gnss:
   dropout: 0.1               # probability a fix is lost at the surface (waves over the antenna)
   max_depth: 0.3             # m, fixes only while the true z of the body origin is <= this
   reacquire_s: 5.0           # s of sky view after surfacing before the first fix
+power:                       # battery monitor (power module): voltage, current, charge drawn
+  enabled: true
+  rate: 2.0                  # Hz
+  voltage_sigma: 0.02        # V, 1-sigma white noise on the terminal voltage
+  current_sigma: 0.05        # A, 1-sigma white noise on the current
+  latency: 0.05              # s, from the instant measured to the sample leaving the monitor

@@ -83,3 +83,26 @@ thruster_limits:
   max_forward: 51.0                # N
   max_reverse: 40.0                # N (magnitude of the largest reverse thrust)
   time_constant: 0.1               # s, first-order lag; 0 = ideal
+
+# Battery (vehicle/battery.py). Assumed figures, not thesis values: a MARES-class pack of
+# about 600 Wh, 7 Li-ion cells in series (4.2 V full, 3.7 V nominal, 3.0 V empty per cell).
+battery:
+  capacity_ah: 23.0            # Ah (assumed: 23 Ah x 25.9 V nominal = 596 Wh)
+  internal_resistance: 0.05    # ohm, pack (assumed: ~7 mOhm per cell group)
+  hotel_load: 25.0             # W, constant: computers, sensors, acoustic modem (assumed)
+  # W per thruster at its limit thrust, P = P_max (|T| / T_max)^1.5; assumed figure for a
+  # BTD150-class thruster, not a thesis value
+  thruster_max_power: [110.0, 110.0, 110.0, 110.0]
+  ocv:                         # [state of charge, open-circuit V of the pack], 7S Li-ion curve
+    - [0.00, 21.0]
+    - [0.05, 22.4]
+    - [0.10, 23.5]
+    - [0.20, 24.5]
+    - [0.30, 25.1]
+    - [0.40, 25.5]
+    - [0.50, 25.9]
+    - [0.60, 26.3]
+    - [0.70, 26.9]
+    - [0.80, 27.6]
+    - [0.90, 28.4]
+    - [1.00, 29.4]

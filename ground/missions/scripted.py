@@ -16,9 +16,10 @@
       - {t: 300, type: thruster_failure, thruster: tail_port, until: 320}  # name or index
       - {t: 400, type: gcs_link_loss, until: 460}
       - {t: 500, type: sensor_dropout, sensor: beacon, until: 560, probability: 0.5}
+      - {t: 600, type: battery_drain, fraction: 0.5}    # or ah: 11.5 (once, at t)
 
 Each event type has one owner, the process that applies it: ``plant`` (beacon_outage,
-current_change, thruster_failure, sensor_dropout) or ``ground`` (gcs_link_loss);
+current_change, thruster_failure, sensor_dropout, battery_drain) or ``ground`` (gcs_link_loss);
 ``ScriptedMission.events_for(owner)`` gives that process its events sorted by time.
 
 Loading checks everything and raises one MissionFileError naming the file, the line and the
@@ -135,9 +136,22 @@ class SensorDropout(_Event):
         return self.sensor
 
 
-Event = BeaconOutage | CurrentChange | ThrusterFailure | GcsLinkLoss | SensorDropout
+@dataclass(frozen=True)
+class BatteryDrain(_Event):
+    """At t the battery loses ``fraction`` of its capacity, or ``ah`` (one of the two), once."""
+    fraction: float | None = None
+    ah: float | None = None
+    kind: ClassVar[str] = "battery_drain"
+    owner: ClassVar[str] = "plant"
+
+    @property
+    def end(self) -> float:
+        return self.t
+
+
+Event = BeaconOutage | CurrentChange | ThrusterFailure | GcsLinkLoss | SensorDropout | BatteryDrain
 EVENT_TYPES: dict[str, type] = {c.kind: c for c in (BeaconOutage, CurrentChange, ThrusterFailure,
-                                                    GcsLinkLoss, SensorDropout)}
+                                                    GcsLinkLoss, SensorDropout, BatteryDrain)}
 
 
 # ------------------------------------------------------------------------------- mission
@@ -362,7 +376,8 @@ EVENT_KEYS = {"beacon_outage": ("t", "type", "until"),
               "current_change": ("t", "type", "B", "b_max", "velocity_ned"),
               "thruster_failure": ("t", "type", "thruster", "until"),
               "gcs_link_loss": ("t", "type", "until"),
-              "sensor_dropout": ("t", "type", "until", "sensor", "probability")}
+              "sensor_dropout": ("t", "type", "until", "sensor", "probability"),
+              "battery_drain": ("t", "type", "fraction", "ah")}
 
 
 def load_mission(path: str | Path) -> ScriptedMission:
@@ -493,7 +508,8 @@ def _events(c: _Ctx, top: dict, duration: float | None,
         if duration is not None and t >= duration:
             raise c.error(f"{path}.t", f"must be < the duration ({duration:g} s), got {t:g}")
         until = c.number(e, "until", path, "s",
-                         default=None if kind in ("thruster_failure", "current_change") else _REQUIRED)
+                         default=None if kind in ("thruster_failure", "current_change",
+                                                  "battery_drain") else _REQUIRED)
         if until is not None and until <= t:
             raise c.error(f"{path}.until", f"must be > t ({t:g} s), got {until:g}")
         if kind == "beacon_outage":
@@ -508,6 +524,15 @@ def _events(c: _Ctx, top: dict, duration: float | None,
             ev = SensorDropout(t, until, c.string(e, "sensor", path, choices=SENSORS), prob)
         elif kind == "thruster_failure":
             ev = _thruster_failure(c, e, path, t, until, thrusters)
+        elif kind == "battery_drain":
+            fr = c.number(e, "fraction", path, "of the capacity", default=None, lo=0.0, hi=1.0)
+            ah = c.number(e, "ah", path, "Ah", default=None, positive=True)
+            if (fr is None) == (ah is None):
+                raise c.error(path, "battery_drain needs either fraction (of the capacity) or ah"
+                              + (", not both" if fr is not None else ""))
+            if fr is not None and fr <= 0:
+                raise c.error(f"{path}.fraction", "must be > 0 (a drain of 0 is no event)")
+            ev = BatteryDrain(t, fr, ah)
         else:
             B = c.vector(e, "B", path, 6, "noise gains", default=None, lo=0.0)
             b_max = c.vector(e, "b_max", path, 6, "N, N m", default=None, lo=0.0)
