@@ -28,10 +28,20 @@ from bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Co
 from hil.clock import DeadlineScheduler, LoopStats
 from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
 from hil.log import ChunkedLog
-from vehicle.messages import InsSample, ThrusterCommand
+from vehicle.messages import GnssFix, InsSample, PowerSample, ThrusterCommand
 
 from .core import Autopilot, MemoryLog
 from .factory import build_autopilot, launch_pose
+
+GNSS_TIMEOUT = 3.0     # s of control time: a fix within it is a fix now (three 1 Hz periods)
+
+
+def fitted_sensors(sensors) -> frozenset[str]:
+    """The sensor kinds a scenario's sensor section fits (present and not ``enabled: false``)."""
+    if sensors is None:
+        return frozenset()
+    return frozenset(k for k in SAMPLE_KINDS
+                     if sensors.has(k) and sensors.section(k).boolean("enabled", default=True))
 
 
 class AutopilotProcess:
@@ -62,6 +72,8 @@ class AutopilotProcess:
         self.bridge = None
         self._arrival = {k: -math.inf for k in SAMPLE_KINDS}   # wall time of the last sample
         self._last_fix = math.nan
+        self._last_gnss: GnssFix | None = None         # the receiver's newest fix
+        self._last_power: PowerSample | None = None    # the battery monitor's newest reading
         self._loop_summary: dict = {}
         self._loop_summary_at = 0.0
         if mavlink is not None:                        # the vehicle waits for a ground station
@@ -113,11 +125,19 @@ class AutopilotProcess:
         rest = []
         for m in msgs:
             if m.kind in self.seen:
-                self.ap.feed([m])
+                self.ap.feed([m])                      # (the observers ignore power samples)
                 self.seen[m.kind] = max(self.seen[m.kind], m.seq)
-                self.last_sensor_wall = self._arrival[m.kind] = time.monotonic()
+                self._arrival[m.kind] = time.monotonic()
+                if m.kind == "power":                  # not navigation data: no sensor-loss reset
+                    if self._last_power is None or m.t_meas >= self._last_power.t_meas:
+                        self._last_power = m
+                    continue
+                self.last_sensor_wall = self._arrival[m.kind]
                 if m.kind == "beacon":
                     self._last_fix = m.t_meas
+                elif m.kind == "gnss" and (self._last_gnss is None
+                                           or m.t_meas >= self._last_gnss.t_meas):
+                    self._last_gnss = m
                 if self.safe:
                     self.safe = False
                     log_event("autopilot", "sensors back: leaving the safe state")
@@ -183,11 +203,18 @@ class AutopilotProcess:
         try:
             self.bridge.after_step(now, t, self._last_cmd.thrust,
                                    SensorHealth(alive["ins"], alive["depth"], alive["beacon"],
-                                                self._last_fix), self._loop_summary)
+                                                self._last_fix, gnss=self._last_gnss,
+                                                gnss_alive=self._gnss_alive(t),
+                                                power=self._last_power),
+                                   self._loop_summary)
         except Exception as exc:                      # the link must never stop the loop
             self.mav_errors += 1
             if self.mav_errors == 1:
                 log_event("autopilot", f"MAVLink error (counted): {type(exc).__name__}: {exc}")
+
+    def _gnss_alive(self, t: float) -> bool:
+        """A fix measured within ``GNSS_TIMEOUT`` of control time (so: at the surface)."""
+        return self._last_gnss is not None and t - self._last_gnss.t_meas < GNSS_TIMEOUT
 
     def run(self) -> None:
         self.handshake(self.pa.ready_timeout)
@@ -222,7 +249,7 @@ class AutopilotProcess:
                 continue
             tick = pending[0]
             need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon,
-                    "gnss": tick.n_gnss}
+                    "gnss": tick.n_gnss, "power": tick.n_power}
             if any(self.seen[k] < n for k, n in need.items()):
                 if tick.tick != self._waited:
                     self._waited = tick.tick
@@ -335,8 +362,12 @@ def main(argv: list[str] | None = None) -> int:
             if len(parts) not in (2, 3) or not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
                 raise ValueError(args.origin)
             key = load_signing_key(args.mavlink_key) if args.mavlink_key else None
+            fitted = fitted_sensors(pa.scenario.sensors)
+            battery = pa.scenario.nominal.battery if "power" in fitted else None
             mav_cfg = MavlinkConfig(Origin(*parts), url=urls[0], links=tuple(urls[1:]),
-                                    allow_remote=args.allow_remote, signing_key=key)
+                                    allow_remote=args.allow_remote, signing_key=key,
+                                    gnss="gnss" in fitted,
+                                    battery_capacity_ah=battery.capacity_ah if battery else None)
         except (ValueError, OSError) as exc:
             print(f"autopilot: --mavlink/--origin/--mavlink-key: {exc}", file=sys.stderr)
             return 2

@@ -144,10 +144,11 @@ def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
 class Stack:
     """Plant and autopilot started by hand (so a test can kill one); stopped in close()."""
 
-    def __init__(self, tmp: Path, over: dict, clock: str = "realtime", extra_plant=(), extra_ap=()):
+    def __init__(self, tmp: Path, over: dict, clock: str = "realtime", extra_plant=(), extra_ap=(),
+                 scenario: Path = SC):
         self.tmp = tmp
         ep = f"tcp/127.0.0.1:{free_port()}"
-        common = [str(SC), "--clock", clock, "--out", str(tmp), "--endpoint", ep,
+        common = [str(scenario), "--clock", clock, "--out", str(tmp), "--endpoint", ep,
                   "--overrides", json.dumps(over)]
         self.procs: dict[str, subprocess.Popen] = {}
         for name, mod, extra in (("plant", "plant_sim", extra_plant), ("autopilot", "autopilot", extra_ap)):

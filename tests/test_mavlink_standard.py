@@ -231,6 +231,7 @@ def test_gps_raw_int_and_the_gps_bit_follow_the_receiver(station):
     lat, lon, _ = pymap3d.ned2geodetic(30.0, -20.0, 0.0, ORIGIN.lat, ORIGIN.lon, ORIGIN.alt)
     assert (g.lat, g.lon) == (round(lat * 1e7), round(lon * 1e7))
     assert g.h_acc == 1500                                    # mm, the fix's sigma
+    assert g.eph == 100                                       # HDOP 1.0 at a 1.5 m UERE
     s.wait_msg("SYS_STATUS", lambda m: m.onboard_control_sensors_health & D.MAV_SYS_STATUS_SENSOR_GPS)
     fake.state = dataclasses.replace(fake.state, gnss_alive=False)   # dived: no more fixes
     s.wait_msg("GPS_RAW_INT", lambda m: m.fix_type == D.GPS_FIX_TYPE_NO_FIX)

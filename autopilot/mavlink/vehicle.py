@@ -157,6 +157,7 @@ FAILSAFE_ACT = {"gcs": "FS_GCS_ACT", "sensor": "FS_SENS_ACT", "beacon": "FS_BCN_
                 "battery_low": "FS_BATT_LOW_ACT", "battery_critical": "FS_BATT_CRT_ACT"}
 BATTERY_LATCHED = ("battery_low", "battery_critical")   # a battery does not recover in a run
 UINT16_MAX = 0xFFFF
+UERE_M = 1.5        # m, assumed 1-sigma range error of a standalone receiver: HDOP = sigma / UERE
 
 
 def failsafe_params(capacity_ah: float | None = None) -> list[ParamSpec]:
@@ -1100,7 +1101,8 @@ class MavlinkVehicle:
 
     def _gps_raw(self):
         """The receiver's last fix while fixes arrive (3D fix), else no fix (at the last
-        position known, as receivers report). Accuracy from the fix's stated sigma."""
+        position known, as receivers report). Accuracy from the fix's stated sigma: h_acc,
+        and eph as the HDOP that sigma means at ``UERE_M``."""
         s = self.state
         fix = s.gnss
         if fix is None:
@@ -1114,7 +1116,8 @@ class MavlinkVehicle:
         return mav.MAVLink_gps_raw_int_message(
             int(fix.t_meas * 1e6), kind, _clip_int(lat * 1e7, -900000000, 900000000),
             _clip_int(lon * 1e7, -1800000000, 1800000000), _clip_int(o.alt * 1e3, -2**31, 2**31 - 1),
-            UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 255, 0,
+            _clip_int(100 * fix.sigma / UERE_M, 0, UINT16_MAX - 1), UINT16_MAX, UINT16_MAX,
+            UINT16_MAX, 255, 0,
             _clip_int(fix.sigma * 1000, 0, 2**32 - 1), 0, 0, 0, 0)
 
     def _battery_status(self):
