@@ -95,8 +95,19 @@ def test_available_modes_list_every_mode_with_its_standard_mode(station):
     assert s.wait_msg("AVAILABLE_MODES_MONITOR", timeout=6.0).seq == 0
 
 
+def test_current_mode_only_where_the_protocol_is_used(station):
+    v, fake, s = station()                  # a station on the plain common dialect ...
+    assert s.no_msg("CURRENT_MODE", duration=1.5)            # ... would count them as lost
+    assert s.command(D.MAV_CMD_REQUEST_MESSAGE, D.MAVLINK_MSG_ID_AVAILABLE_MODES, 1) == \
+        D.MAV_RESULT_ACCEPTED
+    s.wait_msg("CURRENT_MODE", timeout=2.0)                  # this link uses it now
+    assert v._standard_links == {0}
+
+
 def test_set_standard_mode_and_current_mode_round_trip(station):
     v, fake, s = station()
+    assert s.command(D.MAV_CMD_DO_SET_STANDARD_MODE, D.MAV_STANDARD_MODE_POSITION_HOLD) == \
+        D.MAV_RESULT_ACCEPTED                                 # the link uses the protocol
     s.command(D.MAV_CMD_DO_SET_MODE, 1, 19)                   # MANUAL
     s.wait_msg("CURRENT_MODE", lambda m: m.custom_mode == 19)
     s.drain()
@@ -272,7 +283,8 @@ def test_battery_status_and_sys_status_fields(station):
 def test_battery_failsafe_warns_low_and_surfaces_at_critical(station):
     v, fake, s = station(battery_capacity_ah=20.0)
     fake.state = dataclasses.replace(fake.state, power=power(1.0, t=1.0))
-    assert s.command(D.MAV_CMD_DO_SET_MODE, 1, 16) == D.MAV_RESULT_ACCEPTED      # POSHOLD
+    assert s.command(D.MAV_CMD_DO_SET_STANDARD_MODE, D.MAV_STANDARD_MODE_POSITION_HOLD) == \
+        D.MAV_RESULT_ACCEPTED
     assert s.command(ARM, 1) == D.MAV_RESULT_ACCEPTED
     fake.state = dataclasses.replace(fake.state, power=power(14.6, t=2.0))       # 5.4 Ah left
     s.wait_text("battery low: continue")

@@ -22,7 +22,10 @@ non-blocking too; a send error is counted, never raised.
   not know ArduSub names the modes and can switch them: AVAILABLE_MODES for each mode
   (REQUEST_MESSAGE 435, param2 = index from 1, 0 = all), CURRENT_MODE on every change and at
   1 Hz, AVAILABLE_MODES_MONITOR at 0.2 Hz, DO_SET_STANDARD_MODE (``STANDARD_MODES``); the
-  custom-mode numbers work as before.
+  custom-mode numbers work as before. CURRENT_MODE and the monitor go only on the links where
+  a station has used the protocol (asked for AVAILABLE_MODES, CURRENT_MODE or the monitor, or
+  set a standard mode): a station on the plain common dialect cannot decode them and would
+  count each one as a lost packet.
 - PROTOCOL_VERSION (REQUEST_MESSAGE 300 or MAV_CMD_REQUEST_PROTOCOL_VERSION): MAVLink 2, with
   the hash of the definitions the dialect was generated from (``dialect.py``). MAVLink 1 frames
   are parsed without a key and refused (counted ``mavlink1_refused``) with one: they cannot
@@ -132,6 +135,10 @@ STREAMS: dict[str, tuple[int, float]] = {
     "BATTERY_STATUS": (mav.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),      # with a battery monitor
 }
 STREAM_BY_ID = {mid: name for name, (mid, _) in STREAMS.items()}
+# streams of the standard-modes protocol: only to the links that use it (see the docstring)
+STANDARD_STREAMS = frozenset({"CURRENT_MODE", "AVAILABLE_MODES_MONITOR"})
+STANDARD_IDS = frozenset({mav.MAVLINK_MSG_ID_AVAILABLE_MODES, mav.MAVLINK_MSG_ID_CURRENT_MODE,
+                          mav.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR})
 
 # accepted without a signature when a key is set: heartbeats and read-only requests
 UNSIGNED_OK = frozenset({
@@ -319,6 +326,7 @@ class MavlinkVehicle:
         self._intended: int | None = None            # the mode last asked for (CURRENT_MODE)
         self._mode_changed = False
         self._home_changed = False
+        self._standard_links: set[int] = set()       # links that use the standard-modes protocol
         self._low_volt_since: dict[str, float] = {}  # battery level -> state time below it
         self._energy_j = 0.0                         # V I integrated over the monitor's readings
         self._power_t: float | None = None
@@ -391,6 +399,11 @@ class MavlinkVehicle:
         for ln in self.links:
             ln.send(msg)
 
+    def _send_standard(self, msg) -> None:
+        """On the links that use the standard-modes protocol only."""
+        for i in sorted(self._standard_links):
+            self.links[i].send(msg)
+
     def clients(self) -> list[tuple[str, tuple[str, int]]]:
         """(link URL, address) of every station heard recently on a udpin link, and the
         destination of every udpout link that has been heard from."""
@@ -429,7 +442,7 @@ class MavlinkVehicle:
         self._item_reached()
         if self._mode_changed:
             self._mode_changed = False
-            self._send(self._current_mode())
+            self._send_standard(self._current_mode())
         if self._home_changed:
             self._home_changed = False
             self._send(self._home_position())
@@ -640,6 +653,7 @@ class MavlinkVehicle:
     def _cmd_set_standard_mode(self, p, via):
         """MAV_CMD_DO_SET_STANDARD_MODE: a standard mode this vehicle has, else FAILED (as
         the standard says)."""
+        self._standard_links.add(via.link)
         std = int(p[0]) if math.isfinite(p[0]) and p[0] == int(p[0]) else -1
         names = [n for n, v in STANDARD_MODES.items()
                  if v == std and v != mav.MAV_STANDARD_MODE_NON_STANDARD]
@@ -699,6 +713,8 @@ class MavlinkVehicle:
 
     def _cmd_request_message(self, p, via):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
+        if mid in STANDARD_IDS:
+            self._standard_links.add(via.link)
         if mid == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return mav.MAV_RESULT_ACCEPTED, [self._autopilot_version()]
         if mid == mav.MAVLINK_MSG_ID_PROTOCOL_VERSION:
@@ -726,6 +742,8 @@ class MavlinkVehicle:
 
     def _cmd_set_interval(self, p, via):
         mid = int(p[0]) if math.isfinite(p[0]) else -1
+        if mid in STANDARD_IDS:
+            self._standard_links.add(via.link)
         name = STREAM_BY_ID.get(mid)
         if name is None or not math.isfinite(p[1]) or p[1] < -1:
             return mav.MAV_RESULT_DENIED, []
@@ -1011,7 +1029,10 @@ class MavlinkVehicle:
             if st.interval is None or now < st.due:
                 continue
             for m in self._build(st.name):
-                self._send(m)
+                if st.name in STANDARD_STREAMS:
+                    self._send_standard(m)
+                else:
+                    self._send(m)
             st.due += st.interval
             if st.due <= now:                                # late (or first): no burst
                 st.due = now + st.interval
