@@ -16,9 +16,14 @@ from pymavlink.dialects.v20 import common as mav
 STALE_S = 3.0
 UNHEALTHY_NAMES = {
     mav.MAV_SYS_STATUS_SENSOR_3D_GYRO: "INS", mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE: "depth",
-    mav.MAV_SYS_STATUS_SENSOR_GPS: "beacon", mav.MAV_SYS_STATUS_AHRS: "observer",
-    mav.MAV_SYS_STATUS_PREARM_CHECK: "pre-arm",
+    mav.MAV_SYS_STATUS_SENSOR_GPS: "GNSS", mav.MAV_SYS_STATUS_AHRS: "observer",
+    mav.MAV_SYS_STATUS_SENSOR_BATTERY: "battery", mav.MAV_SYS_STATUS_PREARM_CHECK: "pre-arm",
 }
+CHARGE = {mav.MAV_BATTERY_CHARGE_STATE_OK: "ok", mav.MAV_BATTERY_CHARGE_STATE_LOW: "LOW",
+          mav.MAV_BATTERY_CHARGE_STATE_CRITICAL: "CRITICAL",
+          mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY: "EMERGENCY"}
+FIX = {0: "no receiver", 1: "no fix", 2: "2D fix", 3: "3D fix", 4: "DGPS fix", 5: "RTK float",
+       6: "RTK fixed"}
 
 
 def _f(x, fmt: str = ".2f") -> str:
@@ -47,6 +52,13 @@ def snapshot(gs, progress=None) -> dict[str, str]:
         out["thrusters"] = " ".join(f"{(p - 1500) / 4:+.0f}%" for p in pwm if p)
     else:
         out["thrusters"] = "-"
+    bs = gs.latest("BATTERY_STATUS", STALE_S)
+    out["battery"] = (f"{bs.voltages[0] / 1000:.2f} V  {bs.current_battery / 100:.1f} A  "
+                      f"{bs.battery_remaining} %  {bs.current_consumed} mAh drawn "
+                      f"({CHARGE.get(bs.charge_state, bs.charge_state)})" if bs else "-")
+    gp = gs.latest("GPS_RAW_INT", STALE_S)
+    out["GNSS"] = ("-" if gp is None else FIX.get(gp.fix_type, str(gp.fix_type))
+                   + (f", {gp.h_acc / 1000:.1f} m" if gp.fix_type >= 2 and gp.h_acc else ""))
     hz, late = gs.named.get("loop_hz"), gs.named.get("late_p99")
     out["loop"] = f"{_f(hz, '.1f')} Hz, late p99 {_f(late, '.2f')} ms"
     fs = [f"{k}: {v}" if v else k for k, v in gs.failsafes.items()]
@@ -84,6 +96,8 @@ def render(gs, progress=None):
             style = "bold red"
         elif k == "failsafes" and v != "none":
             style = "bold yellow"
+        elif k == "battery" and ("LOW" in v or "CRITICAL" in v):
+            style = "bold yellow" if "LOW" in v else "bold red"
         t.add_row(k, v, style=style)
     return t
 

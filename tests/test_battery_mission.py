@@ -78,7 +78,7 @@ def run(tmp_path_factory):
 def watch(g: Gcs, until, timeout: float) -> dict:
     """Record what the station sees, on the vehicle's clock (``time_boot_ms``)."""
     s = {"texts": [], "modes": [], "gps": [], "battery": [], "depth": [], "surface_fix_t": None,
-         "t": 0.0}
+         "gps_enabled": [], "t": 0.0}
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not until(s):
         m = g.c.recv_match(blocking=True, timeout=0.1)
@@ -100,6 +100,10 @@ def watch(g: Gcs, until, timeout: float) -> dict:
             s["gps"].append((m.time_usec / 1e6, m.fix_type, s["depth"][-1][1] if s["depth"] else 0.0))
             if m.fix_type >= mav.GPS_FIX_TYPE_3D_FIX and s["modes"] and s["modes"][-1][1] == 9:
                 s["surface_fix_t"] = s["t"]
+        elif k == "SYS_STATUS":
+            s["gps_enabled"].append((s["t"], bool(m.onboard_control_sensors_enabled
+                                                  & mav.MAV_SYS_STATUS_SENSOR_GPS),
+                                     s["depth"][-1][1] if s["depth"] else 0.0))
         elif k == "BATTERY_STATUS":
             s["battery"].append((s["t"], m.battery_remaining, m.charge_state, m.voltages[0]))
     return s
@@ -132,6 +136,9 @@ def test_the_receiver_has_no_fix_under_water_and_one_at_the_surface(run):
     gps = run["gps"]
     dived = [f for t, f, d in gps if d > 1.0]
     assert len(dived) >= 8 and set(dived) <= {mav.GPS_FIX_TYPE_NO_FIX}
+    # under water the receiver is not in use (not an error for QGC's health view)
+    assert not any(on for t, on, d in run["gps_enabled"] if d > 1.0)
+    assert run["gps_enabled"][-1][1]
     assert run["surface_fix_t"] is not None                # it came up and got a fix
     depth_at_fix = np.interp(run["surface_fix_t"], *zip(*run["depth"]))
     assert depth_at_fix < 0.5

@@ -232,8 +232,13 @@ def test_home_position_is_streamed_and_sent_on_every_change(station):
 # ---- GNSS ------------------------------------------------------------------------------------
 def test_gps_raw_int_and_the_gps_bit_follow_the_receiver(station):
     v, fake, s = station(gnss=True)
-    st = s.wait_msg("SYS_STATUS")
+    st = s.wait_msg("SYS_STATUS")                            # at 3 m: fitted, not in use
     assert st.onboard_control_sensors_present & D.MAV_SYS_STATUS_SENSOR_GPS
+    assert not st.onboard_control_sensors_enabled & D.MAV_SYS_STATUS_SENSOR_GPS
+    assert not st.onboard_control_sensors_health & D.MAV_SYS_STATUS_SENSOR_GPS
+    fake.state = dataclasses.replace(fake.state, depth=0.1)  # surfaced, no fix yet: an error
+    st = s.wait_msg("SYS_STATUS", lambda m: m.onboard_control_sensors_enabled
+                    & D.MAV_SYS_STATUS_SENSOR_GPS)
     assert not st.onboard_control_sensors_health & D.MAV_SYS_STATUS_SENSOR_GPS
     assert s.wait_msg("GPS_RAW_INT").fix_type == D.GPS_FIX_TYPE_NO_FIX   # no fix yet
     fix = GnssFix(1.0, 1.1, np.array([30.0, -20.0, 0.1]), 1.5)
@@ -244,10 +249,11 @@ def test_gps_raw_int_and_the_gps_bit_follow_the_receiver(station):
     assert g.h_acc == 1500                                    # mm, the fix's sigma
     assert g.eph == 100                                       # HDOP 1.0 at a 1.5 m UERE
     s.wait_msg("SYS_STATUS", lambda m: m.onboard_control_sensors_health & D.MAV_SYS_STATUS_SENSOR_GPS)
-    fake.state = dataclasses.replace(fake.state, gnss_alive=False)   # dived: no more fixes
+    fake.state = dataclasses.replace(fake.state, gnss_alive=False, depth=3.0)   # dived
     s.wait_msg("GPS_RAW_INT", lambda m: m.fix_type == D.GPS_FIX_TYPE_NO_FIX)
-    s.wait_msg("SYS_STATUS", lambda m: not m.onboard_control_sensors_health
-               & D.MAV_SYS_STATUS_SENSOR_GPS)
+    st = s.wait_msg("SYS_STATUS", lambda m: not m.onboard_control_sensors_enabled
+                    & D.MAV_SYS_STATUS_SENSOR_GPS)
+    assert not st.onboard_control_sensors_health & D.MAV_SYS_STATUS_SENSOR_GPS
 
 
 def test_without_a_receiver_there_is_no_gps(station):

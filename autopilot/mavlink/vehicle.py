@@ -164,6 +164,7 @@ FAILSAFE_ACT = {"gcs": "FS_GCS_ACT", "sensor": "FS_SENS_ACT", "beacon": "FS_BCN_
                 "battery_low": "FS_BATT_LOW_ACT", "battery_critical": "FS_BATT_CRT_ACT"}
 BATTERY_LATCHED = ("battery_low", "battery_critical")   # a battery does not recover in a run
 UINT16_MAX = 0xFFFF
+GNSS_SKY_DEPTH = 0.5  # m: shallower than this (depth sensor) the receiver is expected to fix
 UERE_M = 1.5        # m, assumed 1-sigma range error of a standalone receiver: HDOP = sigma / UERE
 
 
@@ -1075,12 +1076,22 @@ class MavlinkVehicle:
                                              base, c.mode, status, 3)
 
     def sensor_bits(self) -> int:
-        """The sensors fitted (SYS_STATUS present = enabled)."""
+        """The sensors fitted (SYS_STATUS present)."""
         bits = BASE_BITS
         if self.cfg.gnss:
             bits |= GPS_BIT
         if self.cfg.battery_capacity_ah is not None:
             bits |= BATTERY_BIT
+        return bits
+
+    def enabled_bits(self) -> int:
+        """The sensors in use (SYS_STATUS enabled): all fitted ones, except the GNSS receiver
+        while the depth sensor says the antenna is under water (it cannot work there, so it is
+        not an error; QGC lists it as disabled, not unhealthy)."""
+        bits = self.sensor_bits()
+        s = self.state
+        if s is not None and not s.gnss_alive and not s.depth <= GNSS_SKY_DEPTH:
+            bits &= ~GPS_BIT
         return bits
 
     def _health(self) -> int:
@@ -1113,9 +1124,8 @@ class MavlinkVehicle:
 
     def _sys_status(self):
         n = self.counters
-        bits = self.sensor_bits()
         return mav.MAVLink_sys_status_message(
-            bits, bits, self._health(), 0, *self._battery_fields(), 0,
+            self.sensor_bits(), self.enabled_bits(), self._health() & self.enabled_bits(), 0, *self._battery_fields(), 0,
             min(n["bad_data"], 0xFFFF), min(n["signing_rejected"], 0xFFFF),
             min(n["handler_errors"], 0xFFFF), min(n["tx_errors"], 0xFFFF),
             min(n["bad_signature"] + n["replayed"] + n["stale_stream"], 0xFFFF))
