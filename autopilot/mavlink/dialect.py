@@ -45,16 +45,21 @@ def _definitions() -> list[Path]:
 
 
 @functools.cache
-def _digest() -> bytes:
+def _spec_digest() -> bytes:
     h = hashlib.sha256()
     for p in _definitions():
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     return h.digest()
 
 
+def _digest() -> bytes:
+    """The generated module's key: the definitions and the generator (pymavlink's version)."""
+    return hashlib.sha256(_spec_digest() + f"pymavlink {version('pymavlink')}".encode()).digest()
+
+
 def spec_hash() -> bytes:
     """8 bytes identifying the message definitions (PROTOCOL_VERSION.spec_version_hash)."""
-    return _digest()[:8]
+    return _spec_digest()[:8]
 
 
 def library_hash() -> bytes:
