@@ -27,6 +27,10 @@ from vehicle.kinematics import wrap_angle
 SC = ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml"
 SEEDS = (1, 2, 3, 4, 5, 6)
 T_SKIP = 30.0                      # s, the initial error (5 deg heading) is left out
+# s per run (the ramps of 2 x 60 s fit; was 150 s): at 120 s the six seeds give mean NEES 2.20
+# attitude, 0.74 heading, 1.86 horizontal, inside the bounds, and the white-noise model
+# 44.8 on three seeds, still 2.8x the 2 x 7.86 it must exceed (measured on this machine)
+DURATION = 120.0
 
 
 # the EKF as it was: the INS biases as white noise (inflated R), small attitude process noise
@@ -34,7 +38,7 @@ WHITE_BIAS = {"bias_att": (1e-9, 600.0), "bias_vel": (1e-9, 600.0), "r_att": 0.0
               "r_vel": 0.012 ** 2, "q_eta": (1e-4, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6)}
 
 
-def ekf_run(seed: int, duration: float = 150.0, gains: dict | None = None) -> dict:
+def ekf_run(seed: int, duration: float = DURATION, gains: dict | None = None) -> dict:
     """One state-feedback run of ch6_fused_1hz with the EKF beside the loop: per 10th tick the
     estimation error (attitude wrapped), the EKF's covariance of it, and the NIS sums.
     ``gains``: EKFGains fields replacing the defaults."""
@@ -94,7 +98,9 @@ def test_ekf_fix_nis_within_chi2_bounds(runs):
     0.1 % of a consistent filter's fixes: negligible against the bounds)."""
     total = sum(r["nis_sum"]["fix"] for r in runs)
     n = sum(r["nis_count"]["fix"] for r in runs)
-    assert n > 80 * len(runs)                               # 150 s at 1 Hz, 30 % dropout
+    # at 1 Hz with 30 % dropout: 0.7 fixes per s, less the first s and the gate (120 s: 77-88 per
+    # seed); the bound is the former 80 per 150 s run, scaled to the run length
+    assert n > 80.0 / 150.0 * DURATION * len(runs)
     assert chi2.ppf(0.005, 2 * n) < total < chi2.ppf(0.995, 2 * n), total / n
     for c, dof in (("ins", 9), ("depth", 1)):               # not over-confident on the others
         assert np.mean([r["nis_sum"][c] / r["nis_count"][c] for r in runs]) < 1.5 * dof

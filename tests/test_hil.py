@@ -412,11 +412,12 @@ def test_launcher_stops_every_child_on_ctrl_c(tmp_path):
 
 
 # 6. Memory stays flat over a long run -------------------------------------------------------
-def test_memory_stays_flat_over_10_minutes_of_lockstep(tmp_path):
-    """30 000 control ticks, 15 log chunks per process: RSS after warm-up and at the end
-    differ by < 25 MB (batch, which keeps everything, would grow ~0.24 MB per simulated
-    second: ~70 MB between the two windows)."""
-    over = {"duration": 600.0, "reference": {"t_ramp": 60.0}}
+def test_memory_stays_flat_over_5_minutes_of_lockstep(tmp_path):
+    """15 000 control ticks, 7 log chunks per process: RSS after warm-up and at the end
+    differ by < 10 MB. Measured over these 300 s (was 600 s, bound 25 MB): 1.4 and 1.3 MB;
+    the same processes keeping their whole log (``--chunk-rows 100000000``) grow 31.7 MB
+    (plant) and 16.2 MB (autopilot), so each one's regression fails the bound."""
+    over = {"duration": 300.0, "reference": {"t_ramp": 60.0}}
     me = psutil.Process()
     rss: dict[int, list[float]] = {}
     stop = threading.Event()
@@ -433,12 +434,12 @@ def test_memory_stays_flat_over_10_minutes_of_lockstep(tmp_path):
     w = threading.Thread(target=sample)
     w.start()
     try:
-        run_stack(tmp_path, over=over, timeout=600)
+        run_stack(tmp_path, over=over, timeout=400)
     finally:
         stop.set()
         w.join()
     ps = json.loads((tmp_path / "plant_stats.json").read_text())
-    assert ps["sim_time_s"] == pytest.approx(600.0)
+    assert ps["sim_time_s"] == pytest.approx(300.0)
     for pid, series in rss.items():
         if len(series) < 20:
             continue
@@ -446,5 +447,5 @@ def test_memory_stays_flat_over_10_minutes_of_lockstep(tmp_path):
         q = len(a) // 4
         growth = a[-q:].max() - a[q:2 * q].max()                      # after warm-up vs the end
         print(f"pid {pid}: RSS after warm-up {a[q:2 * q].max():.1f} MB, at the end {a[-q:].max():.1f} MB")
-        # batch keeps ~0.24 MB per simulated second: ~70 MB between the windows here
-        assert growth < 25.0, (pid, a[q:2 * q].max(), a[-q:].max())
+        # an unchunked log: 31.7 / 16.2 MB between the windows here (docstring)
+        assert growth < 10.0, (pid, a[q:2 * q].max(), a[-q:].max())

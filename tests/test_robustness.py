@@ -164,24 +164,32 @@ def study():
 
 def test_thesis_law_capsizes_on_the_strong_current_spiral(study):
     """Honest negative result: the thesis law (eq 5.15) in a 1.6x current, state feedback."""
-    r = study.run_one("issue_spiral_strong", "thesis", None)
+    # 680 s, not 800: it capsizes at t = 615 s of the 800 s run, and a 680 s run is that run up
+    # to the final speed ramp at 620 s (measured: capsized, max roll 2.91 rad, saturated 0.84)
+    r = study.run_one("issue_spiral_strong", "thesis", None, duration=680.0)
     assert r["capsized"] and r["max_roll_rad"] > math.pi / 2
     assert r["saturated_after_settle"] > 0.3
 
 
 # study_robustness.py (800 s): ratio 1.00 (EKF, spiral) and 0.98 (fused, r = 30 m); the
 # criteria below leave the margin a chaotic closed loop needs across platforms
+# 300 s runs show it (was 800): ratio 0.99 (3.07 / 3.10 m) and 0.98 (1.67 / 1.70 m), roll after
+# settling <= 0.08 rad, while the thesis law fails the same criteria by then (OF RMS 19.7 m,
+# spiral with the EKF; 22.1 m, r = 30 m fused; it capsizes later, at 546 / 556 s of 800)
+SURVIVE_S = 300.0
+
+
 @pytest.mark.parametrize("case,observer", [("issue_spiral_strong", "ekf"),
                                            ("issue_r30_beacon05", "fused")])
 def test_bounded_form_survives_the_issue_runs_in_output_feedback(study, case, observer):
-    sf = study.run_one(case, "bounded", None)
-    of = study.run_one(case, "bounded", observer)
+    sf = study.run_one(case, "bounded", None, duration=SURVIVE_S)
+    of = study.run_one(case, "bounded", observer, duration=SURVIVE_S)
     for r in (sf, of):
         assert not r["capsized"]
         assert r["max_roll_after_settle_rad"] <= 0.5
     assert of["rms_pos_error_m"] <= 1.5 * sf["rms_pos_error_m"]
     assert of["rms_pos_error_m"] < 6.0                 # follows the (paced) path
-    assert of["path_slip_s"] < 0.5 * 800               # and does not just wait
+    assert of["path_slip_s"] < 0.5 * SURVIVE_S         # and does not just wait (33 s, 0 s)
 
 
 def test_heading_filter_smooths_steps_and_crosses_pi():
