@@ -12,6 +12,8 @@ distances from right-triangle geometry.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import struct
@@ -105,13 +107,14 @@ class FakeAuv:
 class Sim:
     """A vehicle on a free loopback port, polled at 50 Hz by a thread; ``close`` stops both."""
 
-    def __init__(self, key: bytes | None = None, speed: float = 15.0) -> None:
+    def __init__(self, key: bytes | None = None, speed: float = 15.0, **cfg) -> None:
         # HEARTBEAT and MISSION_CURRENT at 5 Hz instead of 1 Hz: waits for a mode or an arm
         # state end sooner (the protocol is the same)
         self.v = MavlinkVehicle(MavlinkConfig(
             origin=ORIGIN, url="udpin:127.0.0.1:0", signing_key=key,
-            stream_rates={"HEARTBEAT": 5.0, "MISSION_CURRENT": 5.0}))
+            stream_rates={"HEARTBEAT": 5.0, "MISSION_CURRENT": 5.0}, **cfg))
         self.fake = FakeAuv(self.v, speed)
+        self.extra: dict = {}                  # VehicleState fields the test sets (replaced)
         self.url = f"udpout:127.0.0.1:{self.v.port}"
         self.stop = threading.Event()
         self.error: BaseException | None = None
@@ -123,7 +126,8 @@ class Sim:
         try:
             while not self.stop.is_set():
                 now = time.monotonic()
-                self.v.poll(now, self.fake.step(now, now - last))
+                st = self.fake.step(now, now - last)
+                self.v.poll(now, dataclasses.replace(st, **self.extra) if self.extra else st)
                 last = now
                 self.stop.wait(period)
         except BaseException as exc:                # noqa: BLE001 - fails the test

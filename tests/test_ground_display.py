@@ -3,59 +3,20 @@ BATTERY_STATUS and GPS_RAW_INT messages of a vehicle side on loopback (the vehic
 tests/test_ground.py with a battery monitor and a receiver fitted)."""
 from __future__ import annotations
 
-import dataclasses
-import threading
-import time
-
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 from rich.console import Console
 
-from autopilot.mavlink import MavlinkConfig, MavlinkVehicle
 from ground.display import render, snapshot
 from ground.station import GroundStation
-from tests.test_ground import ORIGIN, FakeAuv
+from tests.test_ground import Sim
 from vehicle.messages import GnssFix, PowerSample
-
-
-class FittedSim:
-    """A vehicle side with a battery monitor (20 Ah) and a GNSS receiver, polled at 50 Hz."""
-
-    def __init__(self) -> None:
-        self.v = MavlinkVehicle(MavlinkConfig(origin=ORIGIN, url="udpin:127.0.0.1:0", gnss=True,
-                                              battery_capacity_ah=20.0))
-        self.fake = FakeAuv(self.v)
-        self.power: PowerSample | None = None
-        self.gnss: GnssFix | None = None
-        self.stop = threading.Event()
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        last = time.monotonic()
-        try:
-            while not self.stop.is_set():
-                now = time.monotonic()
-                st = self.fake.step(now, now - last)
-                self.v.poll(now, dataclasses.replace(st, power=self.power, gnss=self.gnss,
-                                                     gnss_alive=self.gnss is not None))
-                last = now
-                self.stop.wait(0.02)
-        except BaseException as exc:                # noqa: BLE001 - fails the test
-            self.error = exc
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(2.0)
-        self.v.close()
-        assert self.error is None, f"vehicle thread: {self.error!r}"
 
 
 @pytest.fixture
 def fitted():
-    s = FittedSim()
+    s = Sim(gnss=True, battery_capacity_ah=20.0)   # a battery monitor and a receiver fitted
     g = GroundStation(f"udpout:127.0.0.1:{s.v.port}")
     try:
         g.connect(timeout=5.0)
@@ -70,8 +31,8 @@ def test_live_view_shows_battery_and_gnss(fitted):
     gs.wait_until(lambda: gs.latest("GPS_RAW_INT") is not None, 5.0, "GPS_RAW_INT")
     s = snapshot(gs)
     assert s["GNSS"] == "no fix" and s["battery"] == "-"          # no reading yet
-    sim.power = PowerSample(10.0, 10.05, 25.43, 4.0, 16.5, 1.0 - 16.5 / 20.0)
-    sim.gnss = GnssFix(10.0, 10.1, np.array([5.0, 5.0, 0.1]), 1.5)
+    sim.extra = {"power": PowerSample(10.0, 10.05, 25.43, 4.0, 16.5, 1.0 - 16.5 / 20.0),
+                 "gnss": GnssFix(10.0, 10.1, np.array([5.0, 5.0, 0.1]), 1.5), "gnss_alive": True}
     gs.wait_until(lambda: gs.latest("BATTERY_STATUS") is not None
                   and gs.latest("GPS_RAW_INT").fix_type == 3, 5.0, "battery and a fix")
     s = snapshot(gs)
