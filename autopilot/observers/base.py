@@ -55,6 +55,16 @@ class Observer(Protocol):
         ...
 
 
+def all_finite(*arrays: np.ndarray) -> bool:
+    """True if every entry of the (small) arrays is finite: the same answer as
+    ``np.all(np.isfinite(a))`` for each, checked on Python floats (a few numpy calls on a 3-vector
+    cost more than the check itself; the observers make it on every sample, every tick)."""
+    for a in arrays:
+        if not all(map(math.isfinite, a.ravel().tolist())):
+            return False
+    return True
+
+
 def channel(s: SensorSample) -> str:
     """'ins', 'depth', 'beacon' or 'gnss' (the channel whose samples are ordered together)."""
     if isinstance(s, InsSample):
@@ -72,6 +82,8 @@ def time_ordered(samples: Iterable[SensorSample]) -> list[SensorSample]:
     """Each channel's samples sorted by t_meas (stable), put back in the list positions that
     channel held: the order between channels is the arrival order; in-order input is unchanged."""
     out = list(samples)
+    if len(out) < 2:
+        return out
     slots: dict[str, list[int]] = {}
     for i, s in enumerate(out):
         slots.setdefault(channel(s), []).append(i)
@@ -97,7 +109,7 @@ class Ledger:
     def finite_tau(self, tau: np.ndarray) -> np.ndarray:
         """tau if every entry is finite (and remembered), else the last finite tau."""
         tau = np.asarray(tau, dtype=float)
-        if np.all(np.isfinite(tau)):
+        if all_finite(tau):
             self._tau = tau.copy()
             return tau
         self.n["bad_tau"] += 1

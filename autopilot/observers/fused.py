@@ -50,7 +50,7 @@ import numpy as np
 
 from vehicle.messages import InsSample, PositionFix, SensorSample
 
-from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger, take_fix
+from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger, all_finite, take_fix
 from .pch import PCHObserver
 
 DEAD_RECKONING = ("ins", "model")
@@ -106,6 +106,7 @@ class FusedObserver:
         self._jump = np.zeros(2)                            # part of the fix steps not yet shown
         self.t = pch.t                                      # time of the last output
         self._book = Ledger(extra=GNSS_COUNTERS)
+        self._I2 = np.eye(2)                                # G of the "ned" drift frame
 
     @property
     def n_rejected(self) -> int:
@@ -152,7 +153,7 @@ class FusedObserver:
     def _fix(self, f: PositionFix) -> None:
         n = self._book.n
         h = self._hist.at(f.t_meas)
-        if h is None or not np.all(np.isfinite(f.position)):
+        if h is None or not all_finite(f.position):
             n["rejected_fixes"] += 1            # too old for the history, or malformed
             return
         if f.t_meas < self.t_fix - 1e-9:
@@ -189,17 +190,18 @@ class FusedObserver:
     def _dead_reckon(self, t: float, p_model_step: np.ndarray, est: Estimate) -> None:
         """Move p_dr and Gamma from self.t to t."""
         dt = max(t - self.t, 0.0)
-        G = _rot(est.eta[5]) if self.k.drift_frame == "body" else np.eye(2)
+        R_psi = _rot(est.eta[5])                          # R(psi_hat), once per tick
+        G = R_psi if self.k.drift_frame == "body" else self._I2
         self._gamma = self._gamma + G.ravel() * dt
         if self.k.dead_reckoning == "model":
             self._p_dr = self._p_dr + p_model_step
             return
         s = self.pch.ins                                  # newest INS taken by the PCH observer
-        if s is not None and np.all(np.isfinite(s.position_dr)) and (
-                self._ins_last is None or s.t_meas > self._ins_last.t_meas):
+        if s is not None and s is not self._ins_last and (
+                self._ins_last is None or s.t_meas > self._ins_last.t_meas) and all_finite(s.position_dr):
             self._ins_last = s
         ins = self._ins_last
-        v_ned = _rot(est.eta[5]) @ est.nu[:2]           # the PCH velocity (between INS samples)
+        v_ned = R_psi @ est.nu[:2]                        # the PCH velocity (between INS samples)
         if ins is None:
             self._p_dr = self._p_dr + p_model_step
             return
@@ -222,7 +224,7 @@ class FusedObserver:
         before = self._correction_now()
         for f in fixes:
             self._take_fix(f)
-        target = self._correction_now()                       # correction predicted to now
+        target = self._correction_now() if fixes else before  # correction predicted to now
         # the step a fix makes is blended in over blend_s; the drift in between is not delayed
         a = 1.0 if self.k.blend_s <= 0 else min(1.0, max(0.0, t - self.t) / self.k.blend_s)
         self._jump = (1.0 - a) * (self._jump + before - target)

@@ -38,11 +38,12 @@ from typing import Sequence
 
 import numpy as np
 
+from vehicle.dynamics import coriolis, damping
 from vehicle.kinematics import J1, J2, wrap_angle
 from vehicle.messages import DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, Ledger
+from .base import Estimate, Ledger, all_finite
 
 
 @dataclass(frozen=True)
@@ -74,10 +75,16 @@ class PCHObserver:
         self.t = float(t0)
         self._ins: InsSample | None = None
         self._depth: DepthSample | None = None
+        self._ins_nu = np.zeros(6)                 # [velocity, omega] of self._ins
         self.Lambda2 = np.array(gains.Lambda2)
         self.D_o2 = np.array(gains.D_o2)
         self.D_o3 = np.diag(gains.D_o3)
         self._book = Ledger()
+        # constants of _rhs, hoisted out of the tick (same operands, same rounding)
+        self._D_o1_lambda_z = gains.D_o1 * gains.lambda_z        # depth correction rate, 1/s
+        self._D_o2_Lambda2 = self.D_o2 * self.Lambda2            # attitude correction rates, 1/s
+        self._M = np.ascontiguousarray(model.M, dtype=float)
+        self._D_derivs = np.ascontiguousarray(model.params.D_derivs, dtype=float)
 
     @property
     def ins(self) -> InsSample | None:
@@ -97,7 +104,7 @@ class PCHObserver:
         book = self._book
         for s in book.admit(samples):
             if isinstance(s, InsSample):
-                ok = all(np.all(np.isfinite(v)) for v in (s.euler, s.velocity, s.omega))
+                ok = all_finite(s.euler, s.velocity, s.omega)
             elif isinstance(s, DepthSample):
                 ok = np.isfinite(s.depth)
             else:
@@ -108,29 +115,41 @@ class PCHObserver:
                 book.taken(s)
                 if isinstance(s, InsSample):
                     self._ins = s
+                    self._ins_nu = np.concatenate([s.velocity, s.omega])   # measured nu
                 else:
                     self._depth = s
 
     def _rhs(self, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Model (eqs 2.14-2.15) plus injection_sign x the injection of eq 6.27 (erratum sign)."""
+        """Model (eqs 2.14-2.15) plus injection_sign x the injection of eq 6.27 (erratum sign).
+
+        C(nu) and D(nu) are formed once and serve both the model and D_bar = C + D (eq 4.2);
+        the products are the same numpy operations in the same order as the plain form
+        (``m.C(nu) @ nu``, ..., ``R1.T @ [0, 0, lambda_z e_z]``), so the result is bit-identical."""
         m, k = self.model, self.k
         e2 = eta[3:6]
         R1, R2 = J1(e2), J2(e2)
-        eta_dot = np.concatenate([R1 @ nu[:3], R2 @ nu[3:]])
-        force = tau - m.C(nu) @ nu - m.D(nu) @ nu - m.g(eta)
-        inj_eta, inj_force = np.zeros(6), np.zeros(6)
+        eta_dot = np.empty(6)
+        eta_dot[:3] = R1 @ nu[:3]
+        eta_dot[3:] = R2 @ nu[3:]
+        C, D = coriolis(self._M, nu), damping(self._D_derivs, nu)
+        force = tau - C @ nu - D @ nu - m.g(eta)
         ins, dep = self._ins, self._depth
-        if dep is not None and t - dep.t_meas <= k.max_age:
+        use_dep = dep is not None and t - dep.t_meas <= k.max_age
+        use_ins = ins is not None and t - ins.t_meas <= k.max_age
+        inj_eta, inj_force = np.zeros(6), np.zeros(6)
+        if use_dep:
             e_z = dep.depth - eta[2]
-            inj_eta[2] = k.D_o1 * k.lambda_z * e_z
+            inj_eta[2] = self._D_o1_lambda_z * e_z
             inj_force[:3] = R1.T @ np.array([0.0, 0.0, k.lambda_z * e_z])
-        if ins is not None and t - ins.t_meas <= k.max_age:
+        if use_ins:
             e_a = wrap_angle(ins.euler - e2)
-            inj_eta[3:] = self.D_o2 * self.Lambda2 * e_a
+            inj_eta[3:] = self._D_o2_Lambda2 * e_a
             inj_force[3:] += R2.T @ (self.Lambda2 * e_a)
-            e_nu = np.concatenate([ins.velocity, ins.omega]) - nu
-            inj_force += (self.D_o3 - m.D_bar(nu)) @ e_nu
+            e_nu = self._ins_nu - nu
+            inj_force += (self.D_o3 - (C + D)) @ e_nu
         s = k.injection_sign
+        if s == 1.0:                                        # 1.0 * x == x: skip the products
+            return eta_dot + inj_eta, m.M_inv @ (force + inj_force)
         return eta_dot + s * inj_eta, m.M_inv @ (force + s * inj_force)
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
