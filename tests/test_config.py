@@ -262,6 +262,9 @@ def test_observer_factory_builds_what_the_section_says(mares):
     fused = build_observer(_sec({"type": "fused", "gains": {"lambda_z": 20.0}, "fusion": {"gate_chi2": 9.0}},
                                 "observer"), mares, z, z)
     assert isinstance(fused, FusedObserver) and fused.k.gate_chi2 == 9.0 and fused.pch.k.lambda_z == 20.0
+    old = build_observer(_sec({"type": "fused", "fusion": {"dead_reckoning": "model",
+                                                           "drift_frame": "ned"}}, "observer"), mares, z, z)
+    assert (old.k.dead_reckoning, old.k.drift_frame) == ("model", "ned")   # the keys it reads
     assert type(build_observer(_sec({"type": "pch"}, "observer"), mares, z, z)) is PCHObserver
     ly = build_observer(_sec({"type": "lyapunov", "gains": {"bias_T": 50.0}}, "observer"), mares, z, z)
     assert isinstance(ly, LyapunovObserver) and ly.k.bias_T == 50.0

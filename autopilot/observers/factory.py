@@ -29,7 +29,7 @@ GAIN_KEYS: dict[str, tuple[str, ...]] = {
     "lyapunov": ("fix_rate_hz", "fix_rates", "depth_rates", "att_rate", "bias_T"),
     "ekf": (),                                   # EKFGains defaults (none read from the config yet)
 }
-FUSION_KEYS = ("drift_accel_psd", "pos_psd", "gate_chi2")
+FUSION_KEYS = ("drift_accel_psd", "pos_psd", "gate_chi2", "dead_reckoning", "drift_frame")
 
 
 def build_observer(sec: Section, model: VehicleModel, eta0: np.ndarray, nu0: np.ndarray, t0: float = 0.0):
