@@ -49,9 +49,9 @@ def test_realtime_loops_keep_their_rate_while_two_busy_processes_load_both_cores
     wall = time.monotonic() - t0
     cpu = sum(sum(h.cpu_times()[:2]) for h in two_busy_cores) - cpu0
     assert all(h.is_running() for h in two_busy_cores)
-    # the load was real: together the busy loops had at least half a core all along (more on
-    # an idle machine: about 1.5 of the 2 cores; others' jobs here share them too)
-    assert cpu > 0.5 * wall, (cpu, wall)
+    # the load was real: together the busy loops had at least a third of a core all along
+    # (about 1.5 of the 2 cores on an idle machine; 0.50 seen with the other test worker busy)
+    assert cpu > 0.33 * wall, (cpu, wall)
     assert rcs["plant"] == 0 and rcs["autopilot"] == 0, (
         rcs, (tmp_path / "plant.log").read_text()[-2000:],
         (tmp_path / "autopilot.log").read_text()[-2000:])
