@@ -80,6 +80,7 @@ class Result:
     param_count: int = 0
     mission_count: int = -1
     seen: dict = field(default_factory=dict)          # type -> last message (telemetry soak)
+    soaked: dict = field(default_factory=dict)        # type -> every message of the soak
     counts: dict = field(default_factory=dict)        # type -> count during the soak
     max_gap: float = 0.0                              # longest silence of the vehicle, s
 
@@ -315,4 +316,5 @@ class QgcEmulator:
             if m is not None:
                 k = m.get_type()
                 self.r.seen[k] = m
+                self.r.soaked.setdefault(k, []).append(m)
                 self.r.counts[k] = self.r.counts.get(k, 0) + 1

@@ -97,6 +97,9 @@ def test_parameters_and_mission_download(qgc, field):
 
 def test_what_the_fly_view_reads_unasked(qgc):
     q, r = qgc
+    # launched half immersed, the vehicle dips and settles afloat in ~20 s of simulated time;
+    # the receiver fixes 5 s after the antenna is up for good: wait for that first fix
+    assert q.wait("GPS_RAW_INT", 60.0, lambda m: m.fix_type == D.GPS_FIX_TYPE_3D_FIX)
     q.soak(7.0)
     seen, n = r.seen, r.counts
     # home marker: HOME_POSITION unrequested, at the launch point
@@ -106,9 +109,13 @@ def test_what_the_fly_view_reads_unasked(qgc):
     gp = seen["GLOBAL_POSITION_INT"]
     assert gp.lat != 0 and gp.lon != 0
     assert abs(gp.lat - 411850000) < 2000 and abs(gp.lon + 87050000) < 3000   # ~20 m
-    # the receiver is at the surface: 3D fix, within its noise of the estimate
-    g = seen["GPS_RAW_INT"]
-    assert g.fix_type == D.GPS_FIX_TYPE_3D_FIX and g.eph != 65535
+    # the receiver is at the surface: a 3D fix, within its noise of the estimate (the fix may
+    # lapse for a moment: 10 % dropout, and no fix if none came in the last 3 s; in lockstep a
+    # wall second of the soak is several simulated ones)
+    fixes = [m for m in r.soaked["GPS_RAW_INT"] if m.fix_type == D.GPS_FIX_TYPE_3D_FIX]
+    assert len(fixes) >= 0.7 * len(r.soaked["GPS_RAW_INT"]) and len(fixes) >= 4
+    g = fixes[-1]
+    assert g.eph != 65535
     assert abs(g.lat - gp.lat) < 1000 and abs(g.lon - gp.lon) < 1400       # ~11 m
     # battery: BATTERY_STATUS with a charge state (QGC greys the icon at UNDEFINED)
     b = seen["BATTERY_STATUS"]
@@ -116,10 +123,13 @@ def test_what_the_fly_view_reads_unasked(qgc):
     assert 20000 < b.voltages[0] < 30000 and 90 <= b.battery_remaining <= 100
     assert b.current_battery > 0
     # health: everything present is enabled and healthy (the main indicator is green)
-    st = seen["SYS_STATUS"]
-    en, health = st.onboard_control_sensors_enabled, st.onboard_control_sensors_health
+    # (only the GPS bit may lapse with the fix)
+    bad = [st.onboard_control_sensors_enabled & ~st.onboard_control_sensors_health
+           for st in r.soaked["SYS_STATUS"]]
+    assert sum(b == 0 for b in bad) >= 0.7 * len(bad), [hex(b) for b in bad]
+    assert all(b & ~D.MAV_SYS_STATUS_SENSOR_GPS == 0 for b in bad), [hex(b) for b in bad]
+    en = seen["SYS_STATUS"].onboard_control_sensors_enabled
     assert en & D.MAV_SYS_STATUS_SENSOR_GPS and en & D.MAV_SYS_STATUS_SENSOR_BATTERY
-    assert en & ~health == 0, f"unhealthy bits {en & ~health:#x}"
     # rates QGC relies on; the current mode's intention is one of the listed modes
     assert 5 <= n["HEARTBEAT"] <= 9
     assert seen["CURRENT_MODE"].intended_custom_mode in {m.custom_mode for m in r.modes}
