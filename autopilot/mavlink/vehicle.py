@@ -1105,7 +1105,7 @@ class MavlinkVehicle:
             bits &= ~DEPTH_BIT
         if not s.gnss_alive:                 # no fix: under water (or not yet acquired)
             bits &= ~GPS_BIT
-        if s.power is None or {"battery_low", "battery_critical"} & set(self.commands.failsafes):
+        if s.power is None or any(k in self.commands.failsafes for k in BATTERY_LATCHED):
             bits &= ~BATTERY_BIT
         if not s.observer_converged:
             bits &= ~OBSERVER_BIT
@@ -1124,8 +1124,9 @@ class MavlinkVehicle:
 
     def _sys_status(self):
         n = self.counters
+        enabled = self.enabled_bits()
         return mav.MAVLink_sys_status_message(
-            self.sensor_bits(), self.enabled_bits(), self._health() & self.enabled_bits(), 0, *self._battery_fields(), 0,
+            self.sensor_bits(), enabled, self._health() & enabled, 0, *self._battery_fields(), 0,
             min(n["bad_data"], 0xFFFF), min(n["signing_rejected"], 0xFFFF),
             min(n["handler_errors"], 0xFFFF), min(n["tx_errors"], 0xFFFF),
             min(n["bad_signature"] + n["replayed"] + n["stale_stream"], 0xFFFF))
