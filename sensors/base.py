@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 
 import numpy as np
 
@@ -68,14 +69,16 @@ class PeriodicSensor:
     @property
     def next_event(self) -> float:
         """Earliest time at which ``poll`` may have something to do."""
-        t = self.next_meas
-        return min(t, self._queue[0][0]) if self._queue else t
+        t = self._t0 + self._k / self.rate_hz
+        q = self._queue
+        return min(t, q[0][0]) if q else t
 
     def poll(self, truth: PlantState, tol: float = 1e-9) -> list[SensorSample]:
         t = truth.t
-        if self.next_meas <= t + tol:
+        now = t + tol
+        if self._t0 + self._k / self.rate_hz <= now:           # next_meas has come
             # one measurement per poll, even if a plant step spans several sensor periods
-            self._k = int(np.floor((t + tol - self._t0) * self.rate_hz)) + 1
+            self._k = math.floor((now - self._t0) * self.rate_hz) + 1
             dropped = self.dropout > 0 and self.rng.random() < self.dropout
             sample = self.measure(truth)   # measured even when dropped: same RNG stream either way
             burst = self.extra_dropout > 0 and self.burst_rng.random() < self.extra_dropout
@@ -88,9 +91,12 @@ class PeriodicSensor:
                     self.n_burst_dropped += not dropped
                 else:
                     heapq.heappush(self._queue, (sample.t_avail, next(self._seq), sample))
+        q = self._queue
+        if not q or q[0][0] > now:
+            return []
         out = []
-        while self._queue and self._queue[0][0] <= t + tol:
-            smp = heapq.heappop(self._queue)[2]
+        while q and q[0][0] <= now:
+            smp = heapq.heappop(q)[2]
             if self.outage:
                 self.n_outage_lost += 1
             else:
