@@ -21,7 +21,10 @@ bounded memory (a fixed histogram of 10 µs bins up to 1 s), and overrun counts.
 """
 from __future__ import annotations
 
+import gc
 import math
+import os
+import sys
 import time
 
 import numpy as np
@@ -98,6 +101,17 @@ class DeadlineScheduler:
         self.t0 = time.monotonic() if t0 is None else float(t0)
         self.k = 0
         self.stats = LoopStats(self.period)
+        self._start = self._d = self.t0
+
+    @property
+    def tick_deadline(self) -> float:
+        """The first deadline the current tick serves (monotonic s; see ``wait``)."""
+        return self._d
+
+    @property
+    def tick_start(self) -> float:
+        """When the current tick started (monotonic s)."""
+        return self._start
 
     @property
     def deadline(self) -> float:
@@ -118,8 +132,63 @@ class DeadlineScheduler:
         self._start, self._d = now, d                    # lateness from the first missed one
         return self.deadline
 
-    def done(self) -> None:
-        """Mark the end of the tick's work (for compute time and overruns)."""
+    def done(self) -> float:
+        """Mark the end of the tick's work (for compute time and overruns); returns it."""
         end = time.monotonic()
         self.stats.tick(self._start, self._start - self._d, end - self._start)
         self.k += 1
+        return end
+
+
+SWITCH_INTERVAL = 1e-4    # s: how long a thread waits for the GIL before it asks for it
+
+
+def tune_thread(priority: int = 0) -> list[str]:
+    """Make the calling thread (a realtime loop) wake on time; returns notes on what could not
+    be done (the loop runs anyway).
+
+    - timer slack 1 us (``prctl(PR_SET_TIMERSLACK)``; Linux' default 50 us adds to every
+      sleep's wake-up);
+    - GIL switch interval ``SWITCH_INTERVAL`` instead of 5 ms, so that a woken loop waits at
+      most about that long for a thread holding the GIL (the log writer, the transport's
+      receive thread) instead of up to 5 ms;
+    - ``priority`` > 0: ``SCHED_FIFO`` at that priority (1..99) for every thread of the
+      process, so other processes on the machine no longer delay the loop's wake-up. Every
+      thread, not only the loop's: a thread holding the GIL (the transport's receive threads,
+      which run Python callbacks; the log writer) must not be preempted by another process
+      while the loop waits for it. Threads started later inherit it. Needs CAP_SYS_NICE; the
+      kernel's RT throttling (``sched_rt_runtime_us``) still leaves the other processes 5 %.
+    """
+    notes = []
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    try:
+        import ctypes
+        if ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0) != 0:   # PR_SET_TIMERSLACK
+            notes.append("timer slack: prctl failed")
+    except (OSError, AttributeError) as exc:          # not Linux
+        notes.append(f"timer slack: {exc}")
+    if priority > 0:
+        param = os.sched_param(min(int(priority), 99))
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)        # this thread first
+        except (OSError, AttributeError) as exc:
+            notes.append(f"SCHED_FIFO {priority}: {exc} (normal scheduling)")
+            return notes
+        try:
+            tids = [int(x) for x in os.listdir("/proc/self/task")]
+        except OSError:
+            tids = []
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            except OSError:                           # a thread that just ended
+                pass
+    return notes
+
+
+def quiet_gc() -> None:
+    """Garbage collection for a realtime loop, called once after its warm-up: collect, then
+    ``gc.freeze()`` every object alive (the modules, the models, the compiled kernels), so
+    no later collection scans them again; young collections stay automatic."""
+    gc.collect()
+    gc.freeze()
