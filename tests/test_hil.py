@@ -182,7 +182,9 @@ class Stack:
 
 
 def test_killing_the_autopilot_makes_the_plant_zero_thrust_within_its_timeout(tmp_path):
-    over = {"duration": 8.0, "reference": {"t_ramp": 2.0}}
+    """A 5 s realtime run (was 8 s): the kill comes 2 s after the start, so the plant's last
+    ~2.5 s (8 cmd timeouts long) show the thrust zeroed and held at zero."""
+    over = {"duration": 5.0, "reference": {"t_ramp": 2.0}}
     st = Stack(tmp_path, over, extra_plant=["--cmd-timeout", "0.3"])
     try:
         assert st.wait_log("autopilot", "start:", 60.0)

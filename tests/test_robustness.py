@@ -153,11 +153,15 @@ def test_pacing_slows_the_path_clock_only_when_behind():
 
 # --- closed loop: the two runs of the issue -----------------------------------------------
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def study():
+    """benchmarks/study_robustness.py (an import, so not module-scoped: each closed-loop run
+    below is a work unit of its own for the two test workers, tests/conftest.py)."""
     import sys
     from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    bench = str(Path(__file__).resolve().parents[1] / "benchmarks")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
     import study_robustness
     return study_robustness
 
