@@ -1,71 +1,155 @@
-"""Observer benchmark: microseconds per update() (one 50 Hz step with an INS sample, a depth
-sample every 5th step and a beacon fix every 50th) for each observer. Target (issue 4):
-<= 100 us per update. Prints figures only.
-    python benchmarks/bench_observers.py
+"""Observer benchmark: microseconds of CPU per update() (one 50 Hz step with an INS sample, a
+depth sample every 5th step and a beacon fix every 50th) for each observer, this checkout's
+code against an old copy measured in a subprocess in the same invocation, and their ratio.
+Target (issue 15): <= 25 us per update on the reference machine (this 2-core machine is about
+3x slower). Each figure is the minimum over ``--repeats`` runs of ``--n`` updates
+(``time.process_time``). Prints figures only.
+
+    python benchmarks/bench_observers.py                       # old = commit 625a81c (git archive)
+    python benchmarks/bench_observers.py --old /tmp/wt_head    # old = a checkout on disk
+    python benchmarks/bench_observers.py --no-old              # this checkout only
 """
 from __future__ import annotations
 
+import argparse
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-from rich.console import Console
-from rich.table import Table
-
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+OLD_REV = "625a81c"          # the code before issue 15
 
-from autopilot.observers.ekf import EKF, EKFGains  # noqa: E402
-from autopilot.observers.fused import FusedGains, FusedObserver  # noqa: E402
-from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver  # noqa: E402
-from autopilot.observers.pch import PCHObserver, PCHObserverGains  # noqa: E402
-from vehicle.messages import BeaconFix, DepthSample, InsSample  # noqa: E402
-from vehicle.model import VehicleModel, load_vehicle  # noqa: E402
+NAMES = {
+    "pch": "PCH (INS + depth)",
+    "fused": "fused (PCH + INS DR + body-frame drift KF, 4 states)",
+    "fused_model_ned": "fused, old form (model DR, NED drift)",
+    "lyapunov": "Lyapunov (fixes + attitude)",
+    "ekf": "EKF (18 states: + INS attitude / velocity bias)",
+}
 
 
-def bench(make, n=3000) -> float:
-    warm = make()                                   # JIT compile / cache load outside the timing
-    for k in range(1, 20):
-        warm.update(0.02 * k, [], np.zeros(6))
-    obs = make()
-    tau = np.array([4.0, 0, 0, 0, 0, 0.1])
-    t, total = 0.0, 0.0
-    for k in range(n):
-        t += 0.02
-        s = [InsSample(t, t, np.array([0.0, 0.0, 0.02 * t]), np.array([0, 0, 0.02]), np.array([1.0, 0, 0]),
-                       np.array([t, 0.0, 5.0]))]
-        if k % 5 == 0:
-            s.append(DepthSample(t, t, 5.0))
-        if k % 50 == 0:
-            s.append(BeaconFix(t - 0.3, t, np.array([t, 0.0, 5.0]), 0.3))
-        t0 = time.perf_counter()
-        obs.update(t, s, tau)
-        total += time.perf_counter() - t0
-    return total / n * 1e6
+class Bench:
+    """The observers of the checkout at ``root`` (imported from there) and a fixed input stream;
+    ``run(name)`` is the CPU time of one run of ``n`` updates, in us per update."""
+
+    def __init__(self, root: Path, n: int) -> None:
+        sys.path.insert(0, str(root))
+        import numpy as np
+
+        import autopilot.observers.pch as pch_module
+        from autopilot.observers.ekf import EKF, EKFGains
+        from autopilot.observers.fused import FusedGains, FusedObserver
+        from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+        from autopilot.observers.pch import PCHObserver, PCHObserverGains
+        from vehicle.messages import BeaconFix, DepthSample, InsSample
+        from vehicle.model import VehicleModel, load_vehicle
+        if not Path(pch_module.__file__).resolve().is_relative_to(root.resolve()):
+            raise RuntimeError(f"imported {pch_module.__file__}, not the checkout at {root}")
+        m = VehicleModel(load_vehicle(root / "configs" / "vehicles" / "mares.yaml"))
+        eta0 = np.array([0.0, 0, 5, 0, 0, 0])
+        nu0 = np.array([1.0, 0, 0, 0, 0, 0])
+        self.makers = {
+            "pch": lambda: PCHObserver(m, PCHObserverGains(), eta0, nu0),
+            "fused": lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0)),
+            "fused_model_ned": lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0),
+                                                     FusedGains(dead_reckoning="model", drift_frame="ned")),
+            "lyapunov": lambda: LyapunovObserver(m, LyapunovGains(), eta0, nu0),
+            "ekf": lambda: EKF(m, EKFGains(), eta0, nu0),
+        }
+        self.tau = np.array([4.0, 0, 0, 0, 0, 0.1])
+        self.stream = []                         # made once, outside the timing
+        t = 0.0
+        for k in range(n):
+            t += 0.02
+            s = [InsSample(t, t, np.array([0.0, 0.0, 0.02 * t]), np.array([0, 0, 0.02]), np.array([1.0, 0, 0]),
+                           np.array([t, 0.0, 5.0]))]
+            if k % 5 == 0:
+                s.append(DepthSample(t, t, 5.0))
+            if k % 50 == 0:
+                s.append(BeaconFix(t - 0.3, t, np.array([t, 0.0, 5.0]), 0.3))
+            self.stream.append((t, s))
+        for name in self.makers:                 # JIT compile / cache load outside the timing
+            self.run(name, self.stream[:60])
+
+    def run(self, name: str, stream=None) -> float:
+        obs = self.makers[name]()
+        stream = self.stream if stream is None else stream
+        tau = self.tau
+        c0 = time.process_time()
+        for t, s in stream:
+            obs.update(t, s, tau)
+        return (time.process_time() - c0) / len(stream) * 1e6
+
+
+def old_checkout(args: argparse.Namespace, tmp: Path) -> Path | None:
+    if args.no_old:
+        return None
+    if args.old:
+        return Path(args.old)
+    with tempfile.TemporaryFile() as fh:         # git archive: reads the object store only
+        subprocess.run(["git", "-C", str(ROOT), "archive", args.old_rev], stdout=fh, check=True)
+        fh.seek(0)
+        with tarfile.open(fileobj=fh) as tar:
+            tar.extractall(tmp, filter="data")
+    return tmp
 
 
 def main() -> None:
-    m = VehicleModel(load_vehicle(ROOT / "configs" / "vehicles" / "mares.yaml"))
-    eta0 = np.array([0.0, 0, 5, 0, 0, 0])
-    nu0 = np.array([1.0, 0, 0, 0, 0, 0])
-    makers = {
-        "PCH (INS + depth)": lambda: PCHObserver(m, PCHObserverGains(), eta0, nu0),
-        "fused (PCH + INS DR + body-frame drift KF, 4 states)":
-            lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0)),
-        "fused, old form (model DR, NED drift)":
-            lambda: FusedObserver(PCHObserver(m, PCHObserverGains(), eta0, nu0),
-                                  FusedGains(dead_reckoning="model", drift_frame="ned")),
-        "Lyapunov (fixes + attitude)": lambda: LyapunovObserver(m, LyapunovGains(), eta0, nu0),
-        "EKF (18 states: + INS attitude / velocity bias; numerical Jacobian)":
-            lambda: EKF(m, EKFGains(), eta0, nu0),
-    }
-    t = Table(title="observer update() at 50 Hz (median of 3 runs)")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=2000, help="updates per run")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--old", help="directory of the old checkout (default: git archive of --old-rev)")
+    ap.add_argument("--old-rev", default=OLD_REV)
+    ap.add_argument("--no-old", action="store_true")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:                               # the old code in its own interpreter: one run per
+        bench = Bench(Path(args.child), args.n)  # line on stdin (an observer's name)
+        print("ready", flush=True)
+        for line in sys.stdin:
+            print(f"{bench.run(line.strip()):.6f}", flush=True)
+        return
+    from rich.console import Console
+    from rich.table import Table
+    new_bench = Bench(ROOT, args.n)
+    old: dict[str, float] | None = None
+    new = dict.fromkeys(NAMES, float("inf"))
+    with tempfile.TemporaryDirectory() as tmp:
+        old_root = old_checkout(args, Path(tmp))
+        child = None
+        if old_root is not None:
+            old = dict.fromkeys(NAMES, float("inf"))
+            child = subprocess.Popen([sys.executable, __file__, "--child", str(old_root), "--n", str(args.n)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=tmp)
+            assert child.stdout.readline().strip() == "ready"
+        try:                                     # old and new runs interleaved: the same load
+            for _ in range(args.repeats):
+                for key in NAMES:
+                    if child is not None:
+                        child.stdin.write(key + "\n")
+                        child.stdin.flush()
+                        old[key] = min(old[key], float(child.stdout.readline()))
+                    new[key] = min(new[key], new_bench.run(key))
+        finally:
+            if child is not None:
+                child.stdin.close()
+                child.wait(timeout=60)
+    t = Table(title=f"observer update() at 50 Hz: us of CPU per update (min of {args.repeats} x {args.n})")
     t.add_column("observer")
-    t.add_column("us/update", justify="right")
-    for name, mk in makers.items():
-        t.add_row(name, f"{sorted(bench(mk) for _ in range(3))[1]:.0f}")
-    Console(width=110).print(t)
+    if old:
+        t.add_column("old", justify="right")
+    t.add_column("new", justify="right")
+    if old:
+        t.add_column("old / new", justify="right")
+    for key, name in NAMES.items():
+        row = [name] + ([f"{old[key]:.0f}"] if old else []) + [f"{new[key]:.0f}"]
+        if old:
+            row.append(f"{old[key] / new[key]:.1f}x")
+        t.add_row(*row)
+    Console(width=120).print(t)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ Every observer x_hat(t) = update(t, samples, tau) follows the same rules for its
 """
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -65,8 +66,14 @@ def all_finite(*arrays: np.ndarray) -> bool:
     return True
 
 
+_CHANNELS = {InsSample: "ins", DepthSample: "depth", BeaconFix: "beacon", GnssFix: "gnss"}
+
+
 def channel(s: SensorSample) -> str:
     """'ins', 'depth', 'beacon' or 'gnss' (the channel whose samples are ordered together)."""
+    c = _CHANNELS.get(type(s))
+    if c is not None:
+        return c
     if isinstance(s, InsSample):
         return "ins"
     if isinstance(s, DepthSample):
@@ -83,6 +90,14 @@ def time_ordered(samples: Iterable[SensorSample]) -> list[SensorSample]:
     channel held: the order between channels is the arrival order; in-order input is unchanged."""
     out = list(samples)
     if len(out) < 2:
+        return out
+    last: dict[str, float] = {}
+    for s in out:                    # the usual case: already in order, nothing to sort
+        c, t = channel(s), s.t_meas
+        if t < last.get(c, -math.inf):
+            break
+        last[c] = t
+    else:
         return out
     slots: dict[str, list[int]] = {}
     for i, s in enumerate(out):
@@ -101,19 +116,32 @@ class Ledger:
         self.n: dict[str, int] = dict.fromkeys((*COUNTERS, *extra), 0)
         self._newest: dict[str, float] = {}
         self._tau = np.zeros(6)
+        self._tau_list = [0.0] * 6
         self._deferred: deque = deque()
 
     def counters(self) -> dict[str, int]:
         return dict(self.n)
 
     def finite_tau(self, tau: np.ndarray) -> np.ndarray:
-        """tau if every entry is finite (and remembered), else the last finite tau."""
+        """tau if every entry is finite (and remembered), else the last finite tau: the
+        remembered float64 copy itself (callers only read it)."""
         tau = np.asarray(tau, dtype=float)
         if all_finite(tau):
             self._tau = tau.copy()
-            return tau
+            return self._tau
         self.n["bad_tau"] += 1
-        return self._tau.copy()
+        return self._tau
+
+    def finite_tau_list(self, tau) -> list[float]:
+        """``finite_tau`` as a list of 6 floats, for the scalar per-tick code (an observer uses
+        this or ``finite_tau``, not both); a tau of another size counts as bad too."""
+        tl = tau.tolist() if isinstance(tau, np.ndarray) and tau.ndim == 1 else \
+            np.asarray(tau, dtype=float).ravel().tolist()
+        if len(tl) == 6 and all(map(math.isfinite, tl)):
+            self._tau_list = tl
+            return tl
+        self.n["bad_tau"] += 1
+        return list(self._tau_list)
 
     def going_back(self, t: float, t_obs: float, samples: Sequence[SensorSample]) -> bool:
         """True (counted, samples deferred) if t is earlier than the observer's time t_obs."""
@@ -153,6 +181,16 @@ class Ledger:
         self.n["out_of_order" if s.t_meas < newest else "duplicates"] += 1
         return False
 
+    def take_new(self, s: SensorSample) -> bool:
+        """``is_new(s)`` and, if so, ``taken(s)`` (one channel look-up)."""
+        c = channel(s)
+        newest = self._newest.get(c)
+        if newest is None or s.t_meas > newest:
+            self._newest[c] = s.t_meas
+            return True
+        self.n["out_of_order" if s.t_meas < newest else "duplicates"] += 1
+        return False
+
     def taken(self, s: SensorSample) -> None:
         """Record s as used by the observer (its channel's newest t_meas)."""
         c = channel(s)
@@ -161,20 +199,24 @@ class Ledger:
 
 class History:
     """A short, time-ordered record of a vector (e.g. a position estimate), for comparing a
-    late measurement with the estimate at its own measurement time (latency compensation)."""
+    late measurement with the estimate at its own measurement time (latency compensation).
+    Rows are kept as float tuples (a tick appends one without numpy); ``at`` returns arrays."""
 
     def __init__(self, t0: float, x0: np.ndarray, span_s: float) -> None:
         self.span_s = float(span_s)
         self._t: list[float] = [float(t0)]
-        self._x: list[np.ndarray] = [np.array(x0, dtype=float)]
+        self._x: list[tuple] = [tuple(np.asarray(x0, dtype=float).tolist())]
 
     @property
     def oldest(self) -> float:
         return self._t[0]
 
-    def append(self, t: float, x: np.ndarray) -> None:
+    def append(self, t: float, x) -> None:
+        """Append row x (an array, or a tuple of floats) at time t; drop what is older than
+        span_s before t (keeping at least two rows)."""
         self._t.append(float(t))
-        self._x.append(np.array(x, dtype=float))
+        self._x.append(x if type(x) is tuple else                     # floats already
+                       tuple(np.asarray(x, dtype=float).ravel().tolist()))
         cut = 0
         while cut < len(self._t) - 2 and self._t[cut] < t - self.span_s:
             cut += 1
@@ -186,11 +228,12 @@ class History:
         if t < self._t[0] - 1e-9:
             return None
         if t >= self._t[-1]:
-            return self._x[-1]
-        i = max(1, int(np.searchsorted(self._t, t)))
+            return np.array(self._x[-1])
+        i = max(1, bisect.bisect_left(self._t, t))         # = np.searchsorted(self._t, t)
         t0, t1 = self._t[i - 1], self._t[i]
         w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-        return self._x[i - 1] + w * (self._x[i] - self._x[i - 1])
+        x0, x1 = np.array(self._x[i - 1]), np.array(self._x[i])
+        return x0 + w * (x1 - x0)
 
 
 def take_fix(obs, fix, update: Callable) -> None:

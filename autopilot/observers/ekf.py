@@ -7,7 +7,10 @@ INS measures z_att = eta2 + b_att + v, z_vel = nu1 + b_vel + v with the white no
 (Treating the bias as white noise, as before, left the covariance of phi/theta/psi at ~0.65 mrad
 while the errors were 2.1 / 1.25 / 3.25 mrad: heading NEES ~25.) The gyro bias (0.0005 rad/s)
 is left in r_rate. Prediction: the nominal model (eq 2.14-2.15) with forward Euler, covariance
-with the numerical Jacobian of that vector field (the bias blocks are diagonal). Updates: INS
+with the analytic Jacobian of that vector field (``f_and_jacobian``, scalar math, tested
+against a central finite difference; the bias blocks are diagonal). The covariance algebra is
+compiled (``kernels.ekf_predict``, ``kernels.kf_update``: Joseph form; H of the INS, depth and
+fix channels built once). Updates: INS
 (attitude, rates, body velocity), depth, beacon fixes (horizontal position). GNSS fixes (at the
 surface) are taken exactly as beacon fixes, with their own sigma, and are also counted in
 ``gnss_accepted`` / ``gnss_rejected``. Beacon latency is
@@ -34,44 +37,88 @@ its samples for the next call; a non-finite tau is replaced by the last finite o
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
-import math
-
 import numpy as np
-from numba import njit
 
-from vehicle.dynamics import body_accel, matvec
-from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import DepthSample, InsSample, PositionFix, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger, take_fix
+from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger, all_finite, take_fix
+from .kernels import ekf_nu_terms, ekf_predict, kf_update
 
 
-@njit(cache=True)
-def _f_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW):
-    """[J(eta) nu; nu_dot] of eqs 2.14-2.15 (no bias, no current): the EKF's vector field."""
-    eta = x[:6]
-    nu = np.ascontiguousarray(x[6:])
-    ct = math.cos(eta[4])
-    r3 = np.array([-math.sin(eta[4]), ct * math.sin(eta[3]), ct * math.cos(eta[3])])
-    out = np.empty(12)
-    out[:6] = matvec(J(np.ascontiguousarray(eta)), nu)
-    out[6:] = body_accel(M_inv, M_RB, M_A, D_derivs, WB, rW, r3, nu, tau, np.zeros(3))
-    return out
+class ModelConstants:
+    """What ``f_and_jacobian`` needs of a VehicleModel, as floats: M, M^-1 by rows, M by
+    columns, the drag derivatives by rows, W - B and r_g W - r_b B."""
+
+    def __init__(self, model: VehicleModel) -> None:
+        M = np.asarray(model.M, dtype=float)
+        self.M_rows = tuple(tuple(r) for r in M.tolist())
+        self.M_cols = tuple(tuple(c) for c in M.T.tolist())
+        self.M_inv = np.ascontiguousarray(model.M_inv, dtype=float)
+        self.M_inv_rows = tuple(tuple(r) for r in self.M_inv.tolist())
+        self.D_rows = tuple(tuple(r) for r in np.asarray(model.params.D_derivs, dtype=float).tolist())
+        self.WB = float(model.WB)
+        self.rW = tuple(map(float, model.rW))
+        self.M = np.ascontiguousarray(M)
+        self.D = np.ascontiguousarray(model.params.D_derivs, dtype=float)
 
 
-@njit(cache=True)
-def _jacobian_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW):
-    f0 = _f_kernel(x, tau, M_inv, M_RB, M_A, D_derivs, WB, rW)
-    A = np.empty((12, 12))
-    for i in range(12):
-        xp = x.copy()
-        xp[i] += 1e-6
-        A[:, i] = (_f_kernel(xp, tau, M_inv, M_RB, M_A, D_derivs, WB, rW) - f0) / 1e-6
-    return f0, A
+# flat indices (12 x 12, row-major) of the entries f_and_jacobian writes, in its order
+_A_KINEMATIC = np.array([12 * i + j for i, cols in enumerate([
+    (3, 4, 5, 6, 7, 8), (3, 4, 5, 6, 7, 8), (3, 4, 6, 7, 8), (3, 4, 9, 10, 11), (3, 10, 11),
+    (3, 4, 10, 11), (4,), (3, 4), (3, 4), (3, 4), (3, 4), (3, 4)]) for j in cols])
+
+
+def f_and_jacobian(x: Sequence[float], tau: Sequence[float], c: ModelConstants,
+                   full: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """f(x) = [J(eta) nu; M^-1 (tau - C(nu) nu - D(nu) nu - g(eta))] (eqs 2.14-2.15, no bias,
+    no current) at x = [eta, nu] (12 floats) and its Jacobian A = df/dx (12 x 12):
+    - d(J1 nu1)/d(phi, theta, psi) = (J1 (e1 x nu1), J1 (k x nu1), e3 x (J1 nu1)), k = (0, c phi,
+      -s phi) (J1 = Rz(psi) Ry(theta) Rx(phi), eq 2.3); d(J2 nu2)/d(phi, theta) with tan' = 1/c^2
+      and (1/c)' = s/c^2 (eq 2.5); d(J nu)/d nu = J;
+    - d nu_dot/d eta = -M^-1 dg/d(phi, theta) (eq 5.5);
+    - d nu_dot/d nu = -M^-1 (dc/dnu + dd/dnu) (``kernels.ekf_nu_terms``).
+    With ``full`` False, f[6:] is tau - g(eta) and the lower rows of A hold dg/d(phi, theta) in
+    columns 3-4 and nothing else: what ``kernels.ekf_nu_terms`` completes (``ekf_predict``
+    calls it)."""
+    phi, th, psi, u, v, w, p, q, r = x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11]
+    cf, sf, ct, st, cp, sp, tt = (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
+                                  math.cos(psi), math.sin(psi), math.tan(th))
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
+    r20, r21, r22 = -st, ct * sf, cf * ct
+    j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
+    n0 = r00 * u + r01 * v + r02 * w
+    n1 = r10 * u + r11 * v + r12 * w
+    n2 = r20 * u + r21 * v + r22 * w
+    sc2 = (sf * q + cf * r) / (ct * ct)
+    k0, k1, k2 = cf * w + sf * v, -sf * u, -cf * u             # k x nu1
+    WB, (xw, yw, zw) = c.WB, c.rW
+    ctsf, ctcf = ct * sf, ct * cf
+    # nu_dot's part here: tau - g(eta) (eq 5.5); kernels.ekf_nu_terms makes it M^-1 (. - C nu - D nu)
+    f = np.array([n0, n1, n2, p + j01 * q + j02 * r, cf * q - sf * r, j21 * q + j22 * r,
+                  tau[0] - WB * st, tau[1] + WB * ctsf, tau[2] + WB * ctcf,
+                  tau[3] - (-yw * ctcf + zw * ctsf), tau[4] - (zw * st + xw * ctcf),
+                  tau[5] - (-xw * ctsf - yw * st)])
+    A = np.zeros((12, 12))
+    A.flat[_A_KINEMATIC] = (                               # rows 0-5, columns 3-11 (see _A_KINEMATIC)
+        r01 * -w + r02 * v, r00 * k0 + r01 * k1 + r02 * k2, -n1, r00, r01, r02,
+        r11 * -w + r12 * v, r10 * k0 + r11 * k1 + r12 * k2, n0, r10, r11, r12,
+        r21 * -w + r22 * v, r20 * k0 + r21 * k1 + r22 * k2, r20, r21, r22,
+        cf * tt * q - sf * tt * r, sc2, 1.0, j01, j02,
+        -sf * q - cf * r, cf, -sf,
+        cf / ct * q - sf / ct * r, sc2 * st, j21, j22,
+        # rows 6-11, columns 3-4: dg/d(phi, theta) (eq 5.5)
+        WB * ct, -WB * ctcf, WB * st * sf, WB * ctsf, WB * st * cf,
+        yw * ctsf + zw * ctcf, yw * st * cf - zw * st * sf, -xw * ctsf, zw * ct - xw * st * cf,
+        -xw * ctcf, xw * st * sf - yw * ct)
+    if full:
+        ekf_nu_terms(np.array(x[:12], dtype=float), f, A, c.M, c.M_inv, c.D)
+    return f, A
 
 
 @dataclass(frozen=True)
@@ -91,6 +138,16 @@ class EKFGains:
 
 
 N_X = 18                                                   # eta, nu, b_att, b_vel
+
+
+def _selection(m: int, pairs: Sequence[tuple[int, ...]]) -> np.ndarray:
+    """H (m x N_X) with H[i, j] = 1 for every state j of pairs[i]."""
+    H = np.zeros((m, N_X))
+    for i, cols in enumerate(pairs):
+        H[i, list(cols)] = 1.0
+    return H
+
+
 class EKF(FixBookkeeping):
     def __init__(self, model: VehicleModel, gains: EKFGains, eta0: np.ndarray,
                  nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
@@ -100,6 +157,7 @@ class EKF(FixBookkeeping):
         (sa, Ta), (sv, Tv) = gains.bias_att, gains.bias_vel
         self.P = np.diag([*gains.p0, *[sa ** 2] * 3, *[sv ** 2] * 3])
         self.Qc = np.diag([*gains.q_eta, *gains.q_nu, *[2 * sa ** 2 / Ta] * 3, *[2 * sv ** 2 / Tv] * 3])
+        self._Qc_diag = np.ascontiguousarray(np.diag(self.Qc))
         self._bias_rate = np.array([1.0 / Ta] * 3 + [1.0 / Tv] * 3)      # 1/T of the bias states
         self.nis_sum = {"ins": 0.0, "depth": 0.0, "fix": 0.0}
         self.nis_count = {"ins": 0, "depth": 0, "fix": 0}
@@ -107,42 +165,44 @@ class EKF(FixBookkeeping):
         self._hist = History(self.t, self.x[:2], gains.history_s)
         self.accepted_fixes = 0
         self._book = Ledger(extra=("late_dropped", "gnss_accepted", "gnss_rejected"))
+        self._mc = ModelConstants(model)
+        # measurement matrices: INS [attitude + its bias, rates, body velocity + its bias], depth, fix
+        self._H_ins = _selection(9, [(3 + i, 12 + i) for i in range(3)] + [(9 + i,) for i in range(3)]
+                                 + [(6 + i, 15 + i) for i in range(3)])
+        self._R_ins = np.array([gains.r_att] * 3 + [gains.r_rate] * 3 + [gains.r_vel] * 3)
+        self._H_depth = _selection(1, [(2,)])
+        self._R_depth = np.array([gains.r_depth])
+        self._H_fix = _selection(2, [(0,), (1,)])
+        # work arrays of the kernels (they allocate nothing): predict F, F P; per update size m
+        # P H^T, S, [S | (P H^T)^T | innov], K S
+        self._work_predict = (np.zeros((N_X, N_X)), np.zeros((N_X, N_X)))
+        self._work_update = {m: (np.zeros((N_X, m)), np.zeros((m, m)), np.zeros((m, m + N_X + 1)),
+                                 np.zeros((N_X, m))) for m in (1, 2, 9)}
 
     def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        m = self.model
-        return _jacobian_kernel(np.ascontiguousarray(x, dtype=float), np.asarray(tau, dtype=float),
-                                m.M_inv, m.M_RB, m.M_A, m.params.D_derivs, m.WB, m.rW)
+        """f(x[:12]) and its analytic Jacobian (12 x 12), see ``f_and_jacobian``."""
+        return f_and_jacobian(np.asarray(x, dtype=float)[:12].tolist(),
+                              np.asarray(tau, dtype=float).tolist(), self._mc)
 
-    def _update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray, innov: np.ndarray,
+    def _update(self, H: np.ndarray, R_diag: np.ndarray, innov: np.ndarray,
                 gate: bool = False, channel: str = "ins") -> bool:
-        PHt = self.P @ H.T
-        S = H @ PHt + R
-        S_inv = np.linalg.inv(S)
-        nis = float(innov @ S_inv @ innov)
-        if gate and nis > self.k.gate_chi2:
+        nis = kf_update(self.x, self.P, H, R_diag, innov, self.k.gate_chi2 if gate else 0.0, 3, 6,
+                        *self._work_update[H.shape[0]])
+        if nis < 0.0:
             return False
         self.nis_sum[channel] += nis
         self.nis_count[channel] += 1
-        K = PHt @ S_inv
-        self.x = self.x + K @ innov
-        self.x[3:6] = wrap_angle(self.x[3:6])
-        I_KH = np.eye(N_X) - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T          # Joseph form
         return True
 
-    def _predict_to(self, t: float, tau: np.ndarray) -> None:
+    def _predict_to(self, t: float, tau: list[float]) -> None:
         """x' = f(x, tau), b' = -b / T and P' = F P F^T + Qc dt over dt = t - self.t (one Euler
         step; the bias blocks of F are 1 - dt / T)."""
         dt = t - self.t
         if dt > 0:
-            f0, A = self._f_and_jacobian(self.x[:12], tau)
-            F = np.eye(N_X)
-            F[:12, :12] += A * dt
-            F[12:, 12:] -= np.diag(self._bias_rate * dt)
-            self.x[:12] = self.x[:12] + dt * f0
-            self.x[12:] = self.x[12:] * (1.0 - self._bias_rate * dt)
-            self.x[3:6] = wrap_angle(self.x[3:6])
-            self.P = F @ self.P @ F.T + self.Qc * dt
+            mc = self._mc
+            f, A = f_and_jacobian(self.x[:12].tolist(), tau, mc, full=False)
+            ekf_predict(self.x, self.P, f, A, dt, self._bias_rate, self._Qc_diag, mc.M, mc.M_inv, mc.D,
+                        *self._work_predict)
             self.t = t
 
     @property
@@ -155,28 +215,13 @@ class EKF(FixBookkeeping):
         """The measured vector z: INS [euler, omega, velocity] or depth [z]."""
         if isinstance(s, InsSample):
             return np.concatenate([s.euler, s.omega, s.velocity])
-        return np.array([s.depth])
+        return np.array([s.depth], dtype=float)
 
-    def _measurement(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(innovation, H, R) of an INS (9,) or depth (1,) measurement z at the current x."""
-        k = self.k
-        if z.size == 1:
-            H = np.zeros((1, N_X))
-            H[0, 2] = 1.0
-            return np.array([z[0] - self.x[2]]), H, np.array([[k.r_depth]])
-        H = np.zeros((9, N_X))
-        H[0:3, 3:6] = H[0:3, 12:15] = np.eye(3)                 # attitude + its bias
-        H[3:6, 9:12] = np.eye(3)
-        H[6:9, 6:9] = H[6:9, 15:18] = np.eye(3)                 # body velocity + its bias
-        innov = z - H @ self.x
-        innov[:3] = wrap_angle(innov[:3])
-        return innov, H, np.diag([k.r_att] * 3 + [k.r_rate] * 3 + [k.r_vel] * 3)
-
-    def _sample(self, s: InsSample | DepthSample, t: float, tau: np.ndarray) -> None:
+    def _sample(self, s: InsSample | DepthSample, t: float, tau: list[float]) -> None:
         """Predict to s.t_meas (at most t) and apply s there, or at the filter time if late."""
         book = self._book
-        z = self._values(s)
-        if not np.all(np.isfinite(z)):
+        ins = isinstance(s, InsSample)
+        if not (all_finite(s.euler, s.omega, s.velocity) if ins else math.isfinite(s.depth)):
             book.n["rejected_samples"] += 1
             return
         if not book.is_new(s):
@@ -186,8 +231,19 @@ class EKF(FixBookkeeping):
         elif self.t - s.t_meas > self.k.max_age:
             book.n["late_dropped"] += 1
             return
-        innov, H, R = self._measurement(z)
-        self._update(z, H, R, innov, channel="ins" if z.size > 1 else "depth")
+        x = self.x.tolist()
+        if ins:                     # innovation z - H x, the attitude part wrapped
+            e0, e1, e2 = s.euler.tolist()
+            w0, w1, w2 = s.omega.tolist()
+            v0, v1, v2 = s.velocity.tolist()
+            d0, d1, d2 = e0 - (x[3] + x[12]), e1 - (x[4] + x[13]), e2 - (x[5] + x[14])
+            atan2, sin, cos = math.atan2, math.sin, math.cos
+            innov = np.array([atan2(sin(d0), cos(d0)), atan2(sin(d1), cos(d1)), atan2(sin(d2), cos(d2)),
+                              w0 - x[9], w1 - x[10], w2 - x[11],
+                              v0 - (x[6] + x[15]), v1 - (x[7] + x[16]), v2 - (x[8] + x[17])])
+            self._update(self._H_ins, self._R_ins, innov, channel="ins")
+        else:
+            self._update(self._H_depth, self._R_depth, np.array([s.depth - x[2]]), channel="depth")
         book.taken(s)
 
     def _fix(self, s: PositionFix) -> None:
@@ -195,14 +251,12 @@ class EKF(FixBookkeeping):
         take_fix(self, s, self._fix_update)
 
     def _fix_update(self, s: PositionFix) -> None:
-        if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
+        if not all_finite(s.position) or s.t_meas < self._hist.oldest:
             self._book.n["rejected_fixes"] += 1
             return
-        H = np.zeros((2, N_X))
-        H[0, 0] = H[1, 1] = 1.0
         innov = s.position[:2] - self._hist.at(s.t_meas)
-        if self._update(s.position[:2], H, np.eye(2) * max(s.sigma, 1e-3) ** 2, innov, gate=True,
-                        channel="fix"):
+        r = max(s.sigma, 1e-3) ** 2
+        if self._update(self._H_fix, np.array([r, r]), innov, gate=True, channel="fix"):
             self.accepted_fixes += 1
         else:
             self._book.n["rejected_fixes"] += 1
@@ -213,11 +267,13 @@ class EKF(FixBookkeeping):
         for the next call."""
         if self._book.going_back(t, self.t, samples):
             return Estimate(self.t, self.x[:6].copy(), self.x[6:12].copy())
-        tau = self._book.finite_tau(tau)
+        tau = self._book.finite_tau_list(tau)
         todo = self._book.admit(self._book.release(samples))
         # application time: t_meas for INS / depth (capped at t), t for fixes; stable, so equal
         # times keep the arrival order
-        for s in sorted(todo, key=lambda s: t if isinstance(s, FIX_TYPES) else min(s.t_meas, t)):
+        if len(todo) > 1:
+            todo = sorted(todo, key=lambda s: t if isinstance(s, FIX_TYPES) else min(s.t_meas, t))
+        for s in todo:
             if isinstance(s, FIX_TYPES):
                 self._predict_to(t, tau)
                 self._fix(s)

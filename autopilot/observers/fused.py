@@ -43,6 +43,7 @@ horizontal estimate (the INS velocity is over ground), with "model" the force b 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -56,11 +57,6 @@ from .pch import PCHObserver
 DEAD_RECKONING = ("ins", "model")
 GNSS_COUNTERS = ("gnss_accepted", "gnss_rejected")
 DRIFT_FRAMES = ("body", "ned")
-
-
-def _rot(psi: float) -> np.ndarray:
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s], [s, c]])
 
 
 @dataclass(frozen=True)
@@ -88,25 +84,30 @@ class FusedGains:
 
 
 class FusedObserver:
+    """See the module doc. The per-tick work (dead reckoning, the history, the correction
+    predicted to now, the blend) is scalar math on floats; the Kalman filter (x, P: numpy) runs
+    at the fixes only."""
+
     def __init__(self, pch: PCHObserver, gains: FusedGains = FusedGains()) -> None:
         self.pch = pch
         self.k = gains
         self.t_fix = pch.t                                  # time of the correction state
         self.x = np.zeros(4)                                # [dp_N, dp_E, d_1, d_2]
         self.P = np.diag([gains.p0_pos] * 2 + [gains.p0_vel] * 2)
-        self._p_dr = pch.eta[:2].copy()                     # dead-reckoned position at self.t
-        self._gamma = np.zeros(4)                           # integral of G(t) dt (2 x 2, flat)
+        self._p_dr = pch.eta[:2].tolist()                   # dead-reckoned position at self.t
+        self._gamma = [0.0] * 4                             # integral of G(t) dt (2 x 2, flat)
         # history of [p_dr (2), Gamma (4)] for latency compensation
-        self._hist = History(pch.t, np.concatenate([self._p_dr, self._gamma]), gains.history_s)
-        self._gamma_fix = self._gamma.copy()                # Gamma at t_fix
-        self._ins_origin: tuple[np.ndarray, np.ndarray] | None = None   # (position_dr, p_dr) at the first INS
+        self._hist = History(pch.t, np.array(self._p_dr + self._gamma), gains.history_s)
+        self._gamma_fix = list(self._gamma)                 # Gamma at t_fix
+        self._ins_origin: tuple[list, list] | None = None   # (position_dr, p_dr) at the first INS
         self._ins_last: InsSample | None = None
         self.accepted_fixes = 0
-        self._shown = np.zeros(2)                           # correction in the output
-        self._jump = np.zeros(2)                            # part of the fix steps not yet shown
+        self._shown = [0.0, 0.0]                            # correction in the output
+        self._jump = [0.0, 0.0]                             # part of the fix steps not yet shown
         self.t = pch.t                                      # time of the last output
         self._book = Ledger(extra=GNSS_COUNTERS)
-        self._I2 = np.eye(2)                                # G of the "ned" drift frame
+        self._body = gains.drift_frame == "body"
+        self._model_dr = gains.dead_reckoning == "model"
 
     @property
     def n_rejected(self) -> int:
@@ -125,9 +126,11 @@ class FusedObserver:
         return out
 
     def _estimate(self, t: float) -> Estimate:
-        eta = self.pch.eta.copy()
-        eta[:2] = self._p_dr + self._shown
-        return Estimate(t, eta, self.pch.nu.copy())
+        x = self.pch._x[:]
+        x[0] = self._p_dr[0] + self._shown[0]
+        x[1] = self._p_dr[1] + self._shown[1]
+        x = np.array(x)
+        return Estimate(t, x[:6], x[6:])
 
     def _predict(self, dt: float, G: np.ndarray) -> None:
         """Move (dp, d) on by dt, with G the integral of the drift rotation over the interval
@@ -165,7 +168,7 @@ class FusedObserver:
             return
         p_dr, gamma = h[:2], h[2:]
         x_save, P_save = self.x.copy(), self.P.copy()
-        self._predict(f.t_meas - self.t_fix, (gamma - self._gamma_fix).reshape(2, 2))
+        self._predict(f.t_meas - self.t_fix, (gamma - np.array(self._gamma_fix)).reshape(2, 2))
         innov = f.position[:2] - (p_dr + self.x[:2])
         S = self.P[:2, :2] + np.eye(2) * max(f.sigma, 1e-3) ** 2
         S_inv = np.linalg.inv(S)
@@ -178,58 +181,76 @@ class FusedObserver:
         self.P = self.P - K @ self.P[:2, :]
         self.P = 0.5 * (self.P + self.P.T)
         self.t_fix = f.t_meas
-        self._gamma_fix = gamma.copy()
+        self._gamma_fix = gamma.tolist()
         self._book.taken(f)
         self.accepted_fixes += 1
 
-    def _correction_now(self) -> np.ndarray:
+    def _correction_now(self) -> list[float]:
         """dp predicted from t_fix to the latest history time (dp + G d)."""
-        G = (self._gamma - self._gamma_fix).reshape(2, 2)
-        return self.x[:2] + G @ self.x[2:]
+        g, gf = self._gamma, self._gamma_fix
+        dp0, dp1, d0, d1 = self.x.tolist()
+        return [dp0 + ((g[0] - gf[0]) * d0 + (g[1] - gf[1]) * d1),
+                dp1 + ((g[2] - gf[2]) * d0 + (g[3] - gf[3]) * d1)]
 
-    def _dead_reckon(self, t: float, p_model_step: np.ndarray, est: Estimate) -> None:
-        """Move p_dr and Gamma from self.t to t."""
+    def _dead_reckon(self, t: float, step0: float, step1: float, psi: float, u: float,
+                     v: float) -> None:
+        """Move p_dr and Gamma from self.t to t (step: the PCH position's move over the tick;
+        psi, u, v: the PCH heading and horizontal body velocity at t)."""
         dt = max(t - self.t, 0.0)
-        R_psi = _rot(est.eta[5])                          # R(psi_hat), once per tick
-        G = R_psi if self.k.drift_frame == "body" else self._I2
-        self._gamma = self._gamma + G.ravel() * dt
-        if self.k.dead_reckoning == "model":
-            self._p_dr = self._p_dr + p_model_step
+        c, s = math.cos(psi), math.sin(psi)               # R(psi_hat), once per tick
+        g = self._gamma
+        if self._body:                                    # G = R(psi_hat)
+            self._gamma = [g[0] + c * dt, g[1] + -s * dt, g[2] + s * dt, g[3] + c * dt]
+        else:                                             # G = I
+            self._gamma = [g[0] + dt, g[1] + 0.0 * dt, g[2] + 0.0 * dt, g[3] + dt]
+        p = self._p_dr
+        if self._model_dr:
+            self._p_dr = [p[0] + step0, p[1] + step1]
             return
-        s = self.pch.ins                                  # newest INS taken by the PCH observer
-        if s is not None and s is not self._ins_last and (
-                self._ins_last is None or s.t_meas > self._ins_last.t_meas) and all_finite(s.position_dr):
-            self._ins_last = s
+        s_ins = self.pch.ins                              # newest INS taken by the PCH observer
+        if s_ins is not None and s_ins is not self._ins_last and (
+                self._ins_last is None or s_ins.t_meas > self._ins_last.t_meas) and all_finite(s_ins.position_dr):
+            self._ins_last = s_ins
         ins = self._ins_last
-        v_ned = R_psi @ est.nu[:2]                        # the PCH velocity (between INS samples)
         if ins is None:
-            self._p_dr = self._p_dr + p_model_step
+            self._p_dr = [p[0] + step0, p[1] + step1]
             return
-        if self._ins_origin is None:
-            self._ins_origin = (ins.position_dr[:2].copy(),        # p_dr moved on to t first
-                                self._p_dr + p_model_step - v_ned * max(t - ins.t_meas, 0.0))
+        vn, ve = c * u - s * v, s * u + c * v             # the PCH velocity (between INS samples)
+        age = max(t - ins.t_meas, 0.0)
+        dr = ins.position_dr[:2].tolist()
+        if self._ins_origin is None:                      # p_dr moved on to t first
+            self._ins_origin = (dr, [(p[0] + step0) - vn * age, (p[1] + step1) - ve * age])
         dr0, p0 = self._ins_origin
-        self._p_dr = p0 + (ins.position_dr[:2] - dr0) + v_ned * max(t - ins.t_meas, 0.0)
+        self._p_dr = [p0[0] + (dr[0] - dr0[0]) + vn * age, p0[1] + (dr[1] - dr0[1]) + ve * age]
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
         if self._book.going_back(t, self.t, samples):
             return self._estimate(self.t)
         samples = self._book.release(samples)
-        fixes = self._book.admit(s for s in samples if isinstance(s, FIX_TYPES))
-        others = [s for s in samples if not isinstance(s, FIX_TYPES)]
-        p_before = self.pch.eta[:2].copy()
-        est = self.pch.update(t, others, tau)
-        self._dead_reckon(t, est.eta[:2] - p_before, est)
-        self._hist.append(est.t, np.concatenate([self._p_dr, self._gamma]))
+        fixes = [s for s in samples if isinstance(s, FIX_TYPES)]
+        if fixes:
+            fixes = self._book.admit(fixes)
+            others = [s for s in samples if not isinstance(s, FIX_TYPES)]
+        else:
+            others = samples
+        pch = self.pch
+        p0, p1 = pch._x[0], pch._x[1]
+        pch._step(t, others, tau)
+        xl = pch._x[:]
+        self._dead_reckon(t, xl[0] - p0, xl[1] - p1, xl[5], xl[6], xl[7])
+        self._hist.append(pch.t, (*self._p_dr, *self._gamma))
         before = self._correction_now()
         for f in fixes:
             self._take_fix(f)
         target = self._correction_now() if fixes else before  # correction predicted to now
         # the step a fix makes is blended in over blend_s; the drift in between is not delayed
         a = 1.0 if self.k.blend_s <= 0 else min(1.0, max(0.0, t - self.t) / self.k.blend_s)
-        self._jump = (1.0 - a) * (self._jump + before - target)
-        self._shown = target + self._jump
+        j = self._jump
+        self._jump = j = [(1.0 - a) * (j[0] + before[0] - target[0]),
+                          (1.0 - a) * (j[1] + before[1] - target[1])]
+        self._shown = sh = [target[0] + j[0], target[1] + j[1]]
         self.t = t
-        eta = est.eta.copy()
-        eta[:2] = self._p_dr + self._shown
-        return Estimate(t, eta, est.nu)
+        xl[0] = self._p_dr[0] + sh[0]
+        xl[1] = self._p_dr[1] + sh[1]
+        x = np.array(xl)                                  # one array; eta, nu are views of it
+        return Estimate(t, x[:6], x[6:])

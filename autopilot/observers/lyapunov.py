@@ -42,6 +42,7 @@ non-finite tau is replaced by the last finite one. Late fixes keep the latency h
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -49,17 +50,46 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import place_poles
 
-from vehicle.kinematics import J, wrap_angle
 from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
-from .base import Estimate, FixBookkeeping, History, Ledger
+from .base import Estimate, FixBookkeeping, History, Ledger, all_finite
 
 
 def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Discrete (A, C) of the per-axis error chain (position, velocity, bias) over Ts."""
     F = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / m], [0.0, 0.0, -1.0 / T]])
     return expm(F * Ts), np.array([[1.0, 0.0, 0.0]])
+
+
+def chain_transition(m: float, T: float, s: float) -> np.ndarray:
+    """A(s) = expm(F s) of ``chain_matrices`` in closed form (x3 decays as e^{-s/T}, x2 and x1
+    integrate it): what a correction made s seconds ago has become now."""
+    e = math.exp(-s / T)
+    return np.array([[1.0, s, T / m * (s - T * (1.0 - e))],
+                     [0.0, 1.0, T / m * (1.0 - e)],
+                     [0.0, 0.0, e]])
+
+
+def _dot6(row: tuple, y0: float, y1: float, y2: float, y3: float, y4: float, y5: float) -> float:
+    """row . y for 6 floats, summed in order."""
+    return row[0] * y0 + row[1] * y1 + row[2] * y2 + row[3] * y3 + row[4] * y4 + row[5] * y5
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def _rotations(phi: float, theta: float, psi: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """J1 (eq 2.3, row-major 9) and J2 (eq 2.5, corrected; row-major 9) as float tuples."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    tt = math.tan(theta)
+    return ((cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
+             sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st,
+             -st, ct * sf, cf * ct),
+            (1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct))
 
 
 def chain_gain(m: float, T: float, Ts: float, rates: tuple[float, float, float]) -> np.ndarray:
@@ -110,6 +140,10 @@ class LyapunovObserver(FixBookkeeping):
         self._ins: InsSample | None = None
         self._n_gated = 0
         self._book = Ledger()
+        rows = lambda A: tuple(tuple(r) for r in np.asarray(A, dtype=float).tolist())  # noqa: E731
+        self._M_rows, self._M_inv_rows = rows(model.M), rows(model.M_inv)
+        self._D_rows = rows(model.params.D_derivs)
+        self._WB_rW = (float(model.WB), *map(float, model.rW))
 
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
@@ -118,22 +152,24 @@ class LyapunovObserver(FixBookkeeping):
     def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray,
                       latency: float = 0.0) -> None:
         """x_hat += A(latency) K x1_tilde on translational axes (position, earth velocity, bias)."""
-        Jm = J(self.eta)
-        v_e = Jm[:3, :3] @ self.nu[:3]
+        R, _ = _rotations(*self.eta[3:6].tolist())
+        nu1 = self.nu[:3].tolist()
+        v_e = [R[3 * i] * nu1[0] + R[3 * i + 1] * nu1[1] + R[3 * i + 2] * nu1[2] for i in range(3)]
         for a, r in zip(axes, innov):
             d = K * r                                      # x3 is a force (m x2' = x3)
             if latency > 0:
-                d = chain_matrices(self.model.M[a, a], self.k.bias_T, latency)[0] @ d
+                d = chain_transition(self.model.M[a, a], self.k.bias_T, latency) @ d
             self.eta[a] += d[0]
             v_e[a] += d[1]
             self.b[a] += d[2]
-        self.nu[:3] = Jm[:3, :3].T @ v_e
+        for i in range(3):                                 # nu1 = J1^T v_e
+            self.nu[i] = R[i] * v_e[0] + R[3 + i] * v_e[1] + R[6 + i] * v_e[2]
 
     def _feed(self, samples) -> None:
         n = self._book.n
         for s in self._book.admit(samples):
             if isinstance(s, BeaconFix):
-                if not np.all(np.isfinite(s.position)) or s.t_meas < self._hist.oldest:
+                if not all_finite(s.position) or s.t_meas < self._hist.oldest:
                     n["rejected_fixes"] += 1
                     continue
                 innov = s.position[:2] - self._hist.at(s.t_meas)[:2]
@@ -147,14 +183,14 @@ class LyapunovObserver(FixBookkeeping):
                 self._correct_axes([0, 1], innov, self.K_fix, latency=max(self.t - s.t_meas, 0.0))
                 self.accepted_fixes += 1
             elif isinstance(s, DepthSample):
-                p_then = self._hist.at(s.t_meas) if np.isfinite(s.depth) else None
+                p_then = self._hist.at(s.t_meas) if math.isfinite(s.depth) else None
                 if p_then is None:
                     n["rejected_samples"] += 1              # malformed, or older than the history
                 elif self._book.is_new(s):
                     self._book.taken(s)
                     self._correct_axes([2], np.array([s.depth - p_then[2]]), self.K_depth)
             elif isinstance(s, InsSample):
-                if not (np.all(np.isfinite(s.euler)) and np.all(np.isfinite(s.omega))):
+                if not all_finite(s.euler, s.omega):
                     n["rejected_samples"] += 1
                 elif self._book.is_new(s):
                     self._book.taken(s)
@@ -167,21 +203,68 @@ class LyapunovObserver(FixBookkeeping):
             return Estimate(self.t, self.eta.copy(), self.nu.copy())
         tau = self._book.finite_tau(tau)
         self._feed(self._book.release(samples))
-        m = self.model
-        while self.t < t - 1e-12:
-            h = min(self.k.h_max, t - self.t)
-            Jm = J(self.eta)
-            eta_dot = Jm @ self.nu
-            nu_dot = m.nu_dot(self.eta, self.nu, tau, self.b)
-            ins = self._ins
-            if ins is not None and self.t - ins.t_meas < 0.5:
-                eta_dot[3:] += self.k.att_rate * wrap_angle(ins.euler - self.eta[3:])
-                if self.use_gyro:
-                    nu_dot[3:] += self.k.rate_rate * (ins.omega - self.nu[3:])
-            self.eta = self.eta + h * eta_dot
-            self.eta[3:] = wrap_angle(self.eta[3:])
-            self.nu = self.nu + h * nu_dot
-            self.b = self.b - h * self.b / self.k.bias_T
-            self.t += h
+        if self.t < t - 1e-12:
+            self._advance(t, tau)
         self._hist.append(self.t, self.eta[:3])
         return Estimate(self.t, self.eta.copy(), self.nu.copy())
+
+    def _advance(self, t: float, tau: np.ndarray) -> None:
+        """Forward-Euler sub-steps of at most h_max to t: eta' = J(eta) nu (+ the attitude
+        injection), nu' of eq 2.15 with the bias force J^T b (+ the rate injection),
+        b' = -b / T; scalar math on floats (the same equations as ``VehicleModel.nu_dot``)."""
+        k = self.k
+        M0, M1, M2, M3, M4, M5 = self._M_rows
+        N0, N1, N2, N3, N4, N5 = self._M_inv_rows
+        D0, D1, D2, D3, D4, D5 = self._D_rows
+        WB, xw, yw, zw = self._WB_rW
+        eta, nu, b = self.eta.tolist(), self.nu.tolist(), self.b.tolist()
+        T0, T1, T2, T3, T4, T5 = tau.tolist()
+        ins = self._ins
+        if ins is not None:
+            e_m, w_m = ins.euler.tolist(), ins.omega.tolist()
+        tt = self.t
+        while tt < t - 1e-12:
+            h = min(k.h_max, t - tt)
+            R, J2 = _rotations(eta[3], eta[4], eta[5])
+            u, v, w, p, q, r = nu
+            eta_dot = [R[0] * u + R[1] * v + R[2] * w, R[3] * u + R[4] * v + R[5] * w,
+                       R[6] * u + R[7] * v + R[8] * w,
+                       p + J2[1] * q + J2[2] * r, J2[4] * q + J2[5] * r, J2[7] * q + J2[8] * r]
+            # tau + J^T b (the moment part only when b2 != 0, as VehicleModel.bias_force)
+            t0 = T0 + (R[0] * b[0] + R[3] * b[1] + R[6] * b[2])
+            t1 = T1 + (R[1] * b[0] + R[4] * b[1] + R[7] * b[2])
+            t2 = T2 + (R[2] * b[0] + R[5] * b[1] + R[8] * b[2])
+            t3, t4, t5 = T3, T4, T5
+            if b[3] or b[4] or b[5]:
+                t3 += b[3]
+                t4 += J2[1] * b[3] + J2[4] * b[4] + J2[7] * b[5]
+                t5 += J2[2] * b[3] + J2[5] * b[4] + J2[8] * b[5]
+            # M nu_dot = tau + J^T b - C(nu) nu - D(nu) nu - g(eta) (eq 2.15; C of eq 2.11 in its
+            # Kirchhoff form with [a; b] = M nu, D of eq 2.32, g of eq 5.5 with r3 = J1's last row)
+            a0, a1, a2, b0, b1, b2 = [m[0] * u + m[1] * v + m[2] * w + m[3] * p + m[4] * q + m[5] * r
+                                      for m in (M0, M1, M2, M3, M4, M5)]
+            w0, w1, w2, w3, w4, w5 = abs(u) * u, abs(v) * v, abs(w) * w, abs(p) * p, abs(q) * q, abs(r) * r
+            st, ctsf, ctcf = -R[6], R[7], R[8]
+            f = (t0 - (q * a2 - r * a1) + _dot6(D0, w0, w1, w2, w3, w4, w5) - WB * st,
+                 t1 - (r * a0 - p * a2) + _dot6(D1, w0, w1, w2, w3, w4, w5) + WB * ctsf,
+                 t2 - (p * a1 - q * a0) + _dot6(D2, w0, w1, w2, w3, w4, w5) + WB * ctcf,
+                 t3 - (v * a2 - w * a1 + q * b2 - r * b1) + _dot6(D3, w0, w1, w2, w3, w4, w5)
+                 - (-yw * ctcf + zw * ctsf),
+                 t4 - (w * a0 - u * a2 + r * b0 - p * b2) + _dot6(D4, w0, w1, w2, w3, w4, w5)
+                 - (zw * st + xw * ctcf),
+                 t5 - (u * a1 - v * a0 + p * b1 - q * b0) + _dot6(D5, w0, w1, w2, w3, w4, w5)
+                 - (-xw * ctsf - yw * st))
+            nu_dot = [_dot6(N, *f) for N in (N0, N1, N2, N3, N4, N5)]
+            if ins is not None and tt - ins.t_meas < 0.5:
+                for i in range(3):
+                    eta_dot[3 + i] += k.att_rate * _wrap(e_m[i] - eta[3 + i])
+                    if self.use_gyro:
+                        nu_dot[3 + i] += k.rate_rate * (w_m[i] - nu[3 + i])
+            eta = [eta[i] + h * eta_dot[i] for i in range(6)]
+            for i in range(3, 6):
+                eta[i] = _wrap(eta[i])
+            nu = [nu[i] + h * nu_dot[i] for i in range(6)]
+            b = [bi - h * bi / k.bias_T for bi in b]
+            tt += h
+        self.t = tt
+        self.eta, self.nu, self.b = np.array(eta), np.array(nu), np.array(b)

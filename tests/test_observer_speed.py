@@ -1,0 +1,154 @@
+"""The observers' fast per-tick forms (issue 15) against the plain matrix forms of the same
+equations: the PCH observer's scalar sub-step against eqs 2.14-2.15 + 6.27 with C(nu), D(nu)
+formed; the EKF's analytic Jacobian against a central finite difference; its compiled Kalman
+update against the numpy Joseph form; the Lyapunov observer's closed-form transition against
+expm. Plus a generous bound on the per-update cost (the figures are in
+benchmarks/bench_observers.py)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from autopilot.observers.ekf import EKF, EKFGains, ModelConstants, f_and_jacobian
+from autopilot.observers.fused import FusedObserver
+from autopilot.observers.kernels import kf_update
+from autopilot.observers.lyapunov import chain_matrices, chain_transition
+from autopilot.observers.pch import PCHObserver, PCHObserverGains
+from vehicle.kinematics import J, J1, J2, wrap_angle
+from vehicle.messages import BeaconFix, DepthSample, InsSample
+
+
+def _random_state(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    eta = rng.normal(size=6) * [20, 20, 10, 0.4, 0.4, 3.0]
+    nu = rng.normal(size=6) * [1.0, 0.3, 0.3, 0.2, 0.2, 0.2]
+    return eta, nu
+
+
+def _pch_rhs_matrix_form(obs: PCHObserver, eta, nu, tau, t, ins, dep):
+    """eqs 2.14-2.15 plus the injection of eq 6.27 (erratum sign), with the matrices formed."""
+    m, k = obs.model, obs.k
+    R1, R2 = J1(eta[3:]), J2(eta[3:])
+    C, D = m.C(nu), m.D(nu)
+    eta_dot = np.r_[R1 @ nu[:3], R2 @ nu[3:]]
+    force = tau - C @ nu - D @ nu - m.g(eta)
+    inj_eta, inj_force = np.zeros(6), np.zeros(6)
+    if dep is not None and t - dep.t_meas <= k.max_age:
+        e_z = dep.depth - eta[2]
+        inj_eta[2] = k.D_o1 * k.lambda_z * e_z
+        inj_force[:3] = R1.T @ [0.0, 0.0, k.lambda_z * e_z]
+    if ins is not None and t - ins.t_meas <= k.max_age:
+        e_a = wrap_angle(ins.euler - eta[3:])
+        inj_eta[3:] = np.array(k.D_o2) * np.array(k.Lambda2) * e_a
+        inj_force[3:] += R2.T @ (np.array(k.Lambda2) * e_a)
+        inj_force += (np.diag(k.D_o3) - (C + D)) @ (np.r_[ins.velocity, ins.omega] - nu)
+    s = k.injection_sign
+    return eta_dot + s * inj_eta, m.M_inv @ (force + s * inj_force)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_pch_scalar_substep_is_the_matrix_form(mares, sign):
+    rng = np.random.default_rng(15)
+    gains = PCHObserverGains(injection_sign=sign)
+    worst = 0.0
+    for trial in range(30):
+        eta, nu = _random_state(rng)
+        tau = rng.normal(size=6) * [5, 5, 5, 0.5, 0.5, 0.5]
+        obs = PCHObserver(mares, gains, eta, nu, t0=1.0)
+        ins = InsSample(1.0 - 0.3 * (trial % 3 == 1), 1.0, eta[3:] + rng.normal(size=3) * 0.05,
+                        nu[3:] + rng.normal(size=3) * 0.05, nu[:3] + rng.normal(size=3) * 0.1, np.zeros(3))
+        dep = DepthSample(0.4 if trial % 4 == 0 else 0.9, 1.0, eta[2] + rng.normal() * 0.3)   # 0.6 s old: unused
+        obs.feed([ins, dep] if trial % 5 else [dep])
+        h = 0.013
+        obs._advance(1.0 + h, tau.tolist())
+        eta_dot, nu_dot = _pch_rhs_matrix_form(obs, eta, nu, tau, 1.0, obs.ins, obs._depth)
+        eta_ref = eta + h * eta_dot
+        eta_ref[3:] = wrap_angle(eta_ref[3:])
+        nu_ref = nu + h * nu_dot
+        assert obs.t == pytest.approx(1.0 + h, abs=1e-15)
+        scale = 1.0 + np.abs(np.r_[eta, nu]).max()
+        worst = max(worst, np.abs(np.r_[obs.eta - eta_ref, obs.nu - nu_ref]).max() / scale)
+    assert worst < 1e-13
+
+
+def test_the_ekf_jacobian_is_the_central_difference(mares):
+    c = ModelConstants(mares)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        eta, nu = _random_state(rng)
+        x = np.r_[eta, nu]
+        tau = rng.normal(size=6) * [5, 5, 5, 0.5, 0.5, 0.5]
+        f, A = f_and_jacobian(x.tolist(), tau.tolist(), c)
+        # the vector field itself: eqs 2.14-2.15 as the model computes them
+        assert np.allclose(f, np.r_[J(eta) @ nu, mares.nu_dot(eta, nu, tau)], rtol=1e-12, atol=1e-12)
+        h = 1e-6
+        A_fd = np.empty((12, 12))
+        for i in range(12):
+            xp, xm = x.copy(), x.copy()
+            xp[i] += h
+            xm[i] -= h
+            A_fd[:, i] = (f_and_jacobian(xp.tolist(), tau.tolist(), c)[0]
+                          - f_and_jacobian(xm.tolist(), tau.tolist(), c)[0]) / (2 * h)
+        assert np.abs(A - A_fd).max() <= 1e-6 * np.abs(A).max()
+        assert np.allclose(A, A_fd, rtol=1e-6, atol=1e-6 * np.abs(A).max())
+
+
+@pytest.mark.parametrize("m", [1, 2, 9])
+def test_the_compiled_kalman_update_is_the_joseph_form(m):
+    rng = np.random.default_rng(m)
+    n = 18
+    L = rng.normal(size=(n, n))
+    P = L @ L.T / n + np.eye(n) * 0.01
+    H = np.zeros((m, n))
+    for i in range(m):
+        H[i, rng.choice(n, size=1 + i % 2, replace=False)] = 1.0
+    R = rng.uniform(0.01, 0.1, size=m)
+    x = rng.normal(size=n)
+    innov = rng.normal(size=m) * 0.1
+    S = H @ P @ H.T + np.diag(R)
+    K = P @ H.T @ np.linalg.inv(S)
+    I_KH = np.eye(n) - K @ H
+    P_ref = I_KH @ P @ I_KH.T + K @ np.diag(R) @ K.T
+    x_ref = x + K @ innov
+    x_ref[3:6] = wrap_angle(x_ref[3:6])
+    nis_ref = innov @ np.linalg.solve(S, innov)
+    work = (np.zeros((n, m)), np.zeros((m, m)), np.zeros((m, m + n + 1)), np.zeros((n, m)))
+    x1, P1 = x.copy(), P.copy()
+    nis = kf_update(x1, P1, H, R, innov, 0.0, 3, 6, *work)
+    assert nis == pytest.approx(nis_ref, rel=1e-10)
+    assert np.allclose(x1, x_ref, rtol=1e-10, atol=1e-12)
+    assert np.allclose(P1, P_ref, rtol=1e-9, atol=1e-12) and np.array_equal(P1, P1.T)
+    # the gate: an innovation beyond it leaves x and P as they were
+    x2, P2 = x.copy(), P.copy()
+    assert kf_update(x2, P2, H, R, innov, 0.5 * nis_ref, 3, 6, *work) == pytest.approx(-nis_ref, rel=1e-10)
+    assert np.array_equal(x2, x) and np.array_equal(P2, P)
+
+
+def test_the_lyapunov_transition_is_expm():
+    for m, T, s in [(32.0, 100.0, 0.3), (75.0, 100.0, 2.5), (41.0, 10.0, 7.0)]:
+        assert np.allclose(chain_transition(m, T, s), chain_matrices(m, T, s)[0], rtol=1e-12, atol=1e-14)
+
+
+def test_an_update_is_cheap(mares):
+    """A generous bound (the issue's target is 25 us on the reference machine; the figures are in
+    benchmarks/bench_observers.py): the fused observer and the EKF under 1 ms of CPU per update."""
+    eta0 = np.array([0.0, 0, 5, 0, 0, 0])
+    makers = {"fused": lambda: FusedObserver(PCHObserver(mares, PCHObserverGains(), eta0)),
+              "ekf": lambda: EKF(mares, EKFGains(), eta0)}
+    tau = np.array([4.0, 0, 0, 0, 0, 0.1])
+    for name, mk in makers.items():
+        obs, best = mk(), float("inf")
+        t = 0.0
+        for k in range(300):
+            t += 0.02
+            s = [InsSample(t, t, np.array([0.0, 0.0, 0.02 * t]), np.zeros(3), np.array([1.0, 0, 0]),
+                           np.array([t, 0.0, 5.0])), DepthSample(t, t, 5.0)]
+            if k % 50 == 0:
+                s.append(BeaconFix(t - 0.3, t, np.array([t, 0.0, 5.0]), 0.3))
+            c0 = time.process_time()
+            obs.update(t, s, tau)
+            if k > 50:                                 # compiled / warm
+                best = min(best, time.process_time() - c0)
+        assert best < 1e-3, (name, best)
