@@ -42,7 +42,11 @@ class CurrentConfig:
 
 
 class OceanCurrent:
-    """Holds the current bias process; ``step(h)`` advances it and returns b."""
+    """Holds the current bias process; ``step(h)`` advances it and returns b.
+
+    The plant advances it inside its compiled step (``plant_sim.integrator.plant_step``) with
+    ``gauss_markov`` (the process: its coefficients, noise rows and ``commit``) and ``idle``;
+    ``step`` is the same computation in numpy."""
 
     def __init__(self, cfg: CurrentConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -53,6 +57,16 @@ class OceanCurrent:
     @property
     def b(self) -> np.ndarray:
         return self._gm.b
+
+    @property
+    def gauss_markov(self) -> GaussMarkov:
+        """The bias process of eq 2.16."""
+        return self._gm
+
+    @property
+    def idle(self) -> bool:
+        """True while b is zero and stays zero (B = 0): a step leaves it and draws nothing."""
+        return self._idle
 
     def change(self, B=None, b_max=None, velocity_ned=None) -> None:
         """From now on: Gauss-Markov gains ``B`` (6) and clamps ``b_max`` (6) of eq 2.16 and / or

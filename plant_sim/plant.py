@@ -15,6 +15,10 @@ Battery (``vehicle.battery``): a vehicle with a ``battery:`` section and thruste
 (the lagged, saturated, masked thrust state), so the plant process and the in-process loop
 drain it alike; it does not act on the dynamics. The ideal 6-DOF actuator has no thrusters to
 draw power: ``battery`` is None there, as for a vehicle without a battery.
+
+Speed: a step is one compiled call (``plant_sim.integrator.plant_step``: RK4, the current's
+bias step, the battery's load, and the Euler angles and actuator force of the new state), so
+``state`` is one copy of that output row cut into the message's arrays.
 """
 from __future__ import annotations
 
@@ -23,12 +27,12 @@ import math
 import numpy as np
 
 from vehicle.battery import Battery
-from vehicle.kinematics import quat_from_euler, quat_to_euler
 from vehicle.messages import PlantState
 from vehicle.model import VehicleModel
 
 from .current import CurrentConfig, OceanCurrent
-from .integrator import applied_tau, pack_params, rk4_step
+from .integrator import (STATUS_BAD_COMMAND, STATUS_OK, _NO_GM, _NO_NOISE, _plant_step,
+                         applied_tau, pack_params)
 
 ACTUATORS = ("thrusters", "ideal")
 
@@ -58,6 +62,8 @@ class Plant:
         self._masked = False                 # any thruster failed (else step skips the product)
         bat = model.params.battery
         self.battery = None if (bat is None or self.ideal) else Battery(bat, thr.f_max, thr.f_min)
+        self._P = pack_params(model, self.ideal, self.battery)
+        self._P_battery = self.battery           # the battery whose coefficients _P holds
         self.reset()
 
     @property
@@ -78,43 +84,103 @@ class Plant:
         self._mask = m
         self._masked = not bool(np.all(m == 1.0))
 
+    @property
+    def x(self) -> np.ndarray:
+        """The state [p_n, q, nu, f] (plant_sim.integrator); a new array after every step."""
+        return self._x
+
+    @x.setter
+    def x(self, x) -> None:
+        self._x = np.array(x, dtype=float)
+        self._y = self._row(self._x, self._u)
+
+    def _row(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """plant_step's output row for the state x held with u (after a reset or assignment)."""
+        nx = x.size
+        b = self.current.b
+        y = np.zeros(nx + 11 + b.size)
+        y[:nx] = x
+        y[nx:nx + 3] = _quat_to_euler(x[3:7])
+        y[nx + 3:nx + 9] = applied_tau(x, u, self._P)
+        y[nx + 9:nx + 9 + b.size] = b
+        return y
+
     def reset(self, position=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0), nu=(0.0,) * 6,
               t: float = 0.0) -> None:
         x = np.zeros(13 + self._n_thr)
         x[0:3] = position
-        x[3:7] = quat_from_euler(np.asarray(euler, dtype=float))
+        x[3:7] = _quat_from_euler(*(float(a) for a in np.asarray(euler, dtype=float)))
         x[7:13] = nu
-        self.x = x
         self._t0 = float(t)
         self._k = 0
         self.t = self._t0
         self._u = np.zeros(self.n_u)
+        self.x = x
 
     def step(self, u: np.ndarray) -> None:
         """Advance one step of dt with command u held (read the truth from ``state``)."""
-        if type(u) is not np.ndarray or u.dtype != np.float64:
-            u = np.asarray(u, dtype=float)
+        if type(u) is not np.ndarray or u.dtype != np.float64 or not u.flags.c_contiguous:
+            u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (self.n_u,):
             raise ValueError(f"command must have {self.n_u} elements, got shape {u.shape}")
         if self._masked:
             u = u * self._mask                         # failed thrusters give no force
-        xn = rk4_step(self.x, self.dt, u, self.current.b, self.current.velocity_ned, self._P)
-        if not math.isfinite(xn.sum()):
+        elif not u.flags.writeable:
+            u = u.copy()                               # one compiled signature (writeable arrays)
+        cur = self.current
+        gm = cur._gm
+        if cur._idle:
+            coefs, noise, k = _NO_GM, _NO_NOISE, 0
+        else:
+            coefs = gm.kernel_coefficients(self.dt)
+            noise, k = gm.take_noise()
+        bat = self.battery
+        if bat is not self._P_battery:                 # a battery swapped in: repack its load
+            self._P = pack_params(self.model, self.ideal, bat)
+            self._P_battery = bat
+        x = self._x
+        y = _plant_step(x, u, gm.b, cur.velocity_ned, noise, k, coefs, self._P, self.dt, False)
+        nx = x.size
+        nb = gm.b.size
+        status = y[nx + 9 + nb]
+        if status != STATUS_OK:
+            if status == STATUS_BAD_COMMAND:
+                raise ValueError("command contains NaN or inf")
             raise PlantDiverged(f"plant state became non-finite at t = {self.t + self.dt:.3f} s "
                                 f"(command {u})")
-        self.x = xn
-        self._u = u                 # as applied (masked); rk4_step rejected a non-finite u
-        if self.battery is not None:
-            self.battery.step(xn[13:], self.dt)       # the thrust applied (module doc)
-        self.current.step(self.dt)
+        self._x = y[:nx]
+        self._y = y
+        self._u = u                 # as applied (masked); plant_step rejected a non-finite u
+        if bat is not None:
+            bat.step_power(float(y[nx + 10 + nb]), self.dt)   # the thrust applied (module doc)
+        if not cur._idle:
+            gm.commit(y[nx + 9:nx + 9 + nb])
         self._k += 1
         self.t = self._t0 + self._k * self.dt     # no accumulated round-off
 
     @property
     def state(self) -> PlantState:
-        x = self.x
-        q = x[3:7].copy()
-        tau = applied_tau(x, self._u, self._P)
-        return PlantState(t=self.t, position=x[0:3].copy(), quaternion=q, euler=quat_to_euler(q),
-                          nu=x[7:13].copy(), thrust=x[13:].copy(), tau=tau,
-                          b=self.current.b.copy())
+        """The truth now: fresh arrays (one copy of the step's output row, cut up)."""
+        y = self._y.copy()
+        nx = self._x.size
+        b = self.current.b
+        return PlantState(self.t, y[0:3], y[3:7], y[nx:nx + 3], y[7:13], y[13:nx], y[nx + 3:nx + 9],
+                          y[nx + 9:nx + 9 + b.size] if b.base is self._y else b.copy())
+
+
+def _quat_from_euler(phi: float, theta: float, psi: float) -> list[float]:
+    """vehicle.kinematics.quat_from_euler on floats (the same arithmetic)."""
+    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return [cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
+            cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp]
+
+
+def _quat_to_euler(q) -> list[float]:
+    """vehicle.kinematics.quat_to_euler on floats (the same arithmetic)."""
+    q0, q1, q2, q3 = (float(v) for v in q)
+    s = 2 * (q0 * q2 - q1 * q3)
+    return [math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2)),
+            math.asin(max(-1.0, min(1.0, s))),
+            math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))]

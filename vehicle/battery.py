@@ -163,13 +163,19 @@ class Battery:
     def step(self, thrust, dt: float) -> None:
         """Advance dt (s) with ``thrust`` (N per thruster, as applied at the end of the step).
 
-        Called every plant step: ``load_power`` and ``current_for`` written out (the same
-        arithmetic; tests/test_battery.py checks the two against each other)."""
+        ``load_power`` written out, then ``step_power`` (the same arithmetic;
+        tests/test_battery.py checks the two against each other)."""
         P = self._hotel
-        for T, pm in zip(thrust.tolist(), self._pmax):
+        for T, pm in zip(thrust.tolist() if isinstance(thrust, np.ndarray) else thrust, self._pmax):
             if T != 0.0:
                 r = T * self._inv_fwd if T > 0.0 else -T * self._inv_rev
                 P += pm * r * math.sqrt(r)
+        self.step_power(P, dt)
+
+    def step_power(self, P: float, dt: float) -> None:
+        """Advance dt (s) with the load ``P`` (W) at the end of the step (``load_power`` of the
+        thrust then; the plant computes it in its compiled step). Called every plant step:
+        ``current_for`` written out."""
         Pm = 0.5 * (self.power + P)                           # trapezoidal rule on the load
         x = 1.0 - self.consumed_ah / self._cap
         lo, hi, v0, slope = self._seg

@@ -1,19 +1,21 @@
-"""Compiled kernels of the chapter-2 dynamics; VehicleModel and the plant both call these.
+"""The chapter-2 dynamics: C(nu), D(nu), g(eta), nu_dot of eq 2.15 and its surface form.
 
-One implementation of each equation, compiled with numba so that the plant integrator
-(4 evaluations per RK4 step at 200 Hz) and the controllers share the same code.
+VehicleModel calls these. They are plain Python (no numba compile at start), registered with
+numba's ``register_jitable`` so a compiled kernel can call them too. The plant's compiled step
+(plant_sim.integrator) has its own copy of the arithmetic, operation for operation, tested bit
+for bit against these (tests/test_surface.py).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
+from numba.extending import register_jitable
 
 from .kinematics import S
 
 
-@njit(cache=True)
+@register_jitable
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A @ x as a plain loop (faster than a BLAS call for 3x3 and 6x6)."""
     n, m = A.shape
@@ -26,7 +28,7 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@register_jitable
 def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """C(nu) of eq 2.11 for a 6x6 inertia M (linear in M: C(M_RB + M_A) = C_RB + C_A)."""
     Mnu = matvec(M, nu)
@@ -39,17 +41,13 @@ def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return C
 
 
-@njit(cache=True)
+@register_jitable
 def damping(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Quadratic damping D(nu) of eq 2.32: D_ij = -(derivative)_ij |nu_j|."""
-    D = np.empty((6, 6))
-    for i in range(6):
-        for j in range(6):
-            D[i, j] = -D_derivs[i, j] * abs(nu[j])
-    return D
+    return -D_derivs * np.abs(nu)         # column j times |nu_j|
 
 
-@njit(cache=True)
+@register_jitable
 def restoring(WB: float, rW: np.ndarray, r3: np.ndarray) -> np.ndarray:
     """Restoring vector g(eta) of eq 5.5 (Fossen).
 
@@ -59,34 +57,23 @@ def restoring(WB: float, rW: np.ndarray, r3: np.ndarray) -> np.ndarray:
     """
     st, ctsf, ctcf = -r3[0], r3[1], r3[2]
     xw, yw, zw = rW[0], rW[1], rW[2]
-    g = np.empty(6)
-    g[0] = WB * st
-    g[1] = -WB * ctsf
-    g[2] = -WB * ctcf
-    g[3] = -yw * ctcf + zw * ctsf
-    g[4] = zw * st + xw * ctcf
-    g[5] = -xw * ctsf - yw * st
-    return g
+    return np.array((WB * st, -WB * ctsf, -WB * ctcf, -yw * ctcf + zw * ctsf, zw * st + xw * ctcf,
+                     -xw * ctsf - yw * st))
 
 
-@njit(cache=True)
+@register_jitable
 def coriolis_times_nu(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """C(nu) nu of eq 2.11 without forming C: [nu2 x a; nu1 x a + nu2 x b], [a; b] = M nu
     (Kirchhoff's equations; tested equal to coriolis(M, nu) @ nu)."""
     Mnu = matvec(M, nu)
     a0, a1, a2, b0, b1, b2 = Mnu[0], Mnu[1], Mnu[2], Mnu[3], Mnu[4], Mnu[5]
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
-    out = np.empty(6)
-    out[0] = q * a2 - r * a1
-    out[1] = r * a0 - p * a2
-    out[2] = p * a1 - q * a0
-    out[3] = v * a2 - w * a1 + q * b2 - r * b1
-    out[4] = w * a0 - u * a2 + r * b0 - p * b2
-    out[5] = u * a1 - v * a0 + p * b1 - q * b0
-    return out
+    return np.array((q * a2 - r * a1, r * a0 - p * a2, p * a1 - q * a0,
+                     v * a2 - w * a1 + q * b2 - r * b1, w * a0 - u * a2 + r * b0 - p * b2,
+                     u * a1 - v * a0 + p * b1 - q * b0))
 
 
-@njit(cache=True)
+@register_jitable
 def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of eq 2.32 without forming D."""
     out = np.zeros(6)
@@ -98,7 +85,7 @@ def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@register_jitable
 def relative_velocity(nu: np.ndarray, nu_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(nu_r, nu_c_dot): the velocity relative to a constant irrotational current nu_c (body
     frame, linear part) and the current's body-frame rate of change nu_c_dot = -omega x nu_c."""
@@ -114,7 +101,7 @@ def relative_velocity(nu: np.ndarray, nu_c: np.ndarray) -> tuple[np.ndarray, np.
     return nu_r, nuc_dot
 
 
-@njit(cache=True)
+@register_jitable
 def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: np.ndarray,
                WB: float, rW: np.ndarray, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
                nu_c: np.ndarray) -> np.ndarray:
@@ -136,7 +123,7 @@ RHO_AIR_OVER_WATER = 1.2 / 1025.0   # air / sea-water density: the drag of the h
 ZETA_WAVE = 0.2     # damping ratio of heave at the waterline, by wave making (see surface_body_accel)
 
 
-@njit(cache=True)
+@register_jitable
 def immersed_fraction(z: float, d: float) -> float:
     """Immersed fraction f of a horizontal circular hull of diameter ``d`` whose axis is at
     depth ``z`` (NED, z = 0 the sea surface, z down).
@@ -157,11 +144,11 @@ def immersed_fraction(z: float, d: float) -> float:
         return 0.0
     if h >= d:
         return 1.0
-    theta = 2.0 * np.arccos(1.0 - 2.0 * h / d)
-    return (theta - np.sin(theta)) / (2.0 * np.pi)
+    theta = 2.0 * math.acos(1.0 - 2.0 * h / d)
+    return (theta - math.sin(theta)) / (2.0 * math.pi)
 
 
-@njit(cache=True)
+@register_jitable
 def waterline_breadth_sq(z: float, d: float) -> float:
     """(c / d)^2 of the waterline chord c = 2 sqrt(h (d - h)) of the hull at depth z (see
     ``immersed_fraction``): 4 h (d - h) / d^2, 1 at z = 0, 0 out of the band |z| < d/2."""
@@ -178,7 +165,7 @@ def wave_heave_damping(B: float, d: float, m33: float, zeta: float = ZETA_WAVE) 
     return 2.0 * zeta * math.sqrt(4.0 * B / (math.pi * d) * m33)
 
 
-@njit(cache=True)
+@register_jitable
 def surface_body_accel(f: float, d_w: float, M_RB: np.ndarray, M_A: np.ndarray,
                        D_derivs: np.ndarray, W: float, B: float, rgW: np.ndarray, rbB: np.ndarray,
                        eps_air: float, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
@@ -239,7 +226,7 @@ def surface_body_accel(f: float, d_w: float, M_RB: np.ndarray, M_A: np.ndarray,
     return solve(M_RB + f * M_A, rhs)
 
 
-@njit(cache=True)
+@register_jitable
 def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with A x = b by Gaussian elimination with partial pivoting (A small and square). Unlike
     np.linalg.solve it does not raise on a non-finite entry: NaN flows on, and the plant reports

@@ -2,41 +2,37 @@
 
 Euler angles are ZYX (roll phi, pitch theta, yaw psi), Fossen's convention. Quaternions
 are scalar-first ``[q0, q1, q2, q3]`` and rotate body vectors into NED: ``v_n = R(q) v_b``.
-The functions are compiled with numba (the plant calls them thousands of times a second);
-they take and return plain numpy float arrays.
+They take and return plain numpy float arrays. They are plain Python (no numba compile at
+start: the plant's compiled step has its own copy of the arithmetic, plant_sim.integrator),
+registered with numba's ``register_jitable`` so a compiled kernel can still call them (they
+are then compiled into that kernel, with the same arithmetic).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
+from numba.extending import register_jitable
 
 
-@njit(cache=True)
+@register_jitable
 def S(lam: np.ndarray) -> np.ndarray:
     """Skew-symmetric cross-product matrix S(lambda), eq 2.9: S(a) b = a x b."""
-    out = np.zeros((3, 3))
-    out[0, 1], out[0, 2] = -lam[2], lam[1]
-    out[1, 0], out[1, 2] = lam[2], -lam[0]
-    out[2, 0], out[2, 1] = -lam[1], lam[0]
-    return out
+    return np.array(((0.0, -lam[2], lam[1]), (lam[2], 0.0, -lam[0]), (-lam[1], lam[0], 0.0)))
 
 
-@njit(cache=True)
+@register_jitable
 def J1(eta2: np.ndarray) -> np.ndarray:
     """Linear-velocity transform body -> NED, eq 2.3 (a rotation matrix)."""
     cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
     ct, st = math.cos(eta2[1]), math.sin(eta2[1])
     cp, sp = math.cos(eta2[2]), math.sin(eta2[2])
-    out = np.empty((3, 3))
-    out[0, 0], out[0, 1], out[0, 2] = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    out[1, 0], out[1, 1], out[1, 2] = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-    out[2, 0], out[2, 1], out[2, 2] = -st, ct * sf, cf * ct
-    return out
+    return np.array(((cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st),
+                     (sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st),
+                     (-st, ct * sf, cf * ct)))
 
 
-@njit(cache=True)
+@register_jitable
 def J2(eta2: np.ndarray) -> np.ndarray:
     """Angular-velocity transform body rates -> Euler rates, eq 2.5.
 
@@ -45,26 +41,18 @@ def J2(eta2: np.ndarray) -> np.ndarray:
     """
     cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
     ct, tt = math.cos(eta2[1]), math.tan(eta2[1])
-    out = np.empty((3, 3))
-    out[0, 0], out[0, 1], out[0, 2] = 1.0, sf * tt, cf * tt
-    out[1, 0], out[1, 1], out[1, 2] = 0.0, cf, -sf
-    out[2, 0], out[2, 1], out[2, 2] = 0.0, sf / ct, cf / ct
-    return out
+    return np.array(((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct)))
 
 
-@njit(cache=True)
+@register_jitable
 def J2_inv(eta2: np.ndarray) -> np.ndarray:
     """Closed-form inverse of J2 (Euler rates -> body rates); defined for every angle."""
     cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
     ct, st = math.cos(eta2[1]), math.sin(eta2[1])
-    out = np.empty((3, 3))
-    out[0, 0], out[0, 1], out[0, 2] = 1.0, 0.0, -st
-    out[1, 0], out[1, 1], out[1, 2] = 0.0, cf, ct * sf
-    out[2, 0], out[2, 1], out[2, 2] = 0.0, -sf, ct * cf
-    return out
+    return np.array(((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf)))
 
 
-@njit(cache=True)
+@register_jitable
 def J(eta: np.ndarray) -> np.ndarray:
     """Full kinematic transform eta_dot = J(eta) nu (eq 2.14; eq 4.3 with the missing nu)."""
     out = np.zeros((6, 6))
@@ -73,7 +61,7 @@ def J(eta: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@register_jitable
 def J_inv(eta: np.ndarray) -> np.ndarray:
     """Inverse of J(eta): J1 transposed and the closed-form inverse of J2."""
     out = np.zeros((6, 6))
@@ -82,60 +70,42 @@ def J_inv(eta: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@register_jitable
 def quat_from_euler(eta2: np.ndarray) -> np.ndarray:
     """Unit quaternion of the ZYX Euler angles (phi, theta, psi)."""
     cf, sf = math.cos(0.5 * eta2[0]), math.sin(0.5 * eta2[0])
     ct, st = math.cos(0.5 * eta2[1]), math.sin(0.5 * eta2[1])
     cp, sp = math.cos(0.5 * eta2[2]), math.sin(0.5 * eta2[2])
-    out = np.empty(4)
-    out[0] = cf * ct * cp + sf * st * sp
-    out[1] = sf * ct * cp - cf * st * sp
-    out[2] = cf * st * cp + sf * ct * sp
-    out[3] = cf * ct * sp - sf * st * cp
-    return out
+    return np.array((cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
+                     cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp))
 
 
-@njit(cache=True)
+@register_jitable
 def quat_to_R(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body -> NED of a unit quaternion (equals J1 of its Euler angles)."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    out = np.empty((3, 3))
-    out[0, 0] = 1 - 2 * (q2 * q2 + q3 * q3)
-    out[0, 1] = 2 * (q1 * q2 - q0 * q3)
-    out[0, 2] = 2 * (q1 * q3 + q0 * q2)
-    out[1, 0] = 2 * (q1 * q2 + q0 * q3)
-    out[1, 1] = 1 - 2 * (q1 * q1 + q3 * q3)
-    out[1, 2] = 2 * (q2 * q3 - q0 * q1)
-    out[2, 0] = 2 * (q1 * q3 - q0 * q2)
-    out[2, 1] = 2 * (q2 * q3 + q0 * q1)
-    out[2, 2] = 1 - 2 * (q1 * q1 + q2 * q2)
-    return out
+    return np.array(((1 - 2 * (q2 * q2 + q3 * q3), 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)),
+                     (2 * (q1 * q2 + q0 * q3), 1 - 2 * (q1 * q1 + q3 * q3), 2 * (q2 * q3 - q0 * q1)),
+                     (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))))
 
 
-@njit(cache=True)
+@register_jitable
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (phi, theta, psi) of a unit quaternion; theta in [-pi/2, pi/2]."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    out = np.empty(3)
-    out[0] = math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))
     s = 2 * (q0 * q2 - q1 * q3)
-    out[1] = math.asin(max(-1.0, min(1.0, s)))
-    out[2] = math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))
-    return out
+    return np.array((math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2)),
+                     math.asin(max(-1.0, min(1.0, s))),
+                     math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))))
 
 
-@njit(cache=True)
+@register_jitable
 def quat_dot(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Quaternion kinematics q_dot = 1/2 q (x) [0, omega] for body rates omega."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
     p, r_q, r = omega[0], omega[1], omega[2]
-    out = np.empty(4)
-    out[0] = 0.5 * (-q1 * p - q2 * r_q - q3 * r)
-    out[1] = 0.5 * (q0 * p - q3 * r_q + q2 * r)
-    out[2] = 0.5 * (q3 * p + q0 * r_q - q1 * r)
-    out[3] = 0.5 * (-q2 * p + q1 * r_q + q0 * r)
-    return out
+    return np.array((0.5 * (-q1 * p - q2 * r_q - q3 * r), 0.5 * (q0 * p - q3 * r_q + q2 * r),
+                     0.5 * (q3 * p + q0 * r_q - q1 * r), 0.5 * (-q2 * p + q1 * r_q + q0 * r)))
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
@@ -143,7 +113,7 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-@njit(cache=True)
+@register_jitable
 def J_inv_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Time derivative of J(eta)^-1 along eta_dot = J(eta) nu.
 

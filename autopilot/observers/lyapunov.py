@@ -48,7 +48,6 @@ from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import place_poles
 
 from vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
@@ -98,6 +97,7 @@ def chain_gain(m: float, T: float, Ts: float, rates: tuple[float, float, float])
     poles = np.exp(-np.asarray(rates) * Ts)
     # error after predict-then-correct: e+ = (I - K C) A e; eig((I - K C) A) = eig(A - (A K') C)...
     # place eig(A^T - C^T G^T) then K = A^-1 G (so that (I - K C) A = A - G C)
+    from scipy.signal import place_poles     # at gain design only: scipy.signal costs ~1.5 s to import
     G = place_poles(A.T, C.T, poles).gain_matrix.T[:, 0]
     return np.linalg.solve(A, G)
 
