@@ -35,22 +35,39 @@ class PriorityAllocator:
         self.f_min, self.f_max = thrusters.f_min, thrusters.f_max
         self._lo = np.array([1.0 if (i in self.actuated and i < 3) else 0.0 for i in self.rows])
         self._hi = np.array([1.0 if (i in self.actuated and i >= 3) else 0.0 for i in self.rows])
+        # per thruster, the pseudo-inverse's (axis, weight) pairs of the attitude and the
+        # translational rows, on floats (a step costs Python arithmetic, not numpy calls)
+        P = self.pinv
+        self._P_hi = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._hi[c] and P[k, c] != 0.0]
+                      for k in range(P.shape[0])]
+        self._P_lo = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._lo[c] and P[k, c] != 0.0]
+                      for k in range(P.shape[0])]
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """Thruster forces (n_thr,) for the requested generalised force."""
-        want = tau[self.rows]
-        f_hi = self.pinv @ (want * self._hi)
-        f_lo = self.pinv @ (want * self._lo)
-        f = f_hi + f_lo
-        if np.all(f <= self.f_max) and np.all(f >= self.f_min):
-            return f
+        want = tau.tolist()
+        f_hi, f_lo = [], []
+        for row_hi, row_lo in zip(self._P_hi, self._P_lo):
+            a = 0.0
+            for r, w in row_hi:
+                a += w * want[r]
+            b = 0.0
+            for r, w in row_lo:
+                b += w * want[r]
+            f_hi.append(a)
+            f_lo.append(b)
+        f_max, f_min = self.f_max, self.f_min
+        f = [a + b for a, b in zip(f_hi, f_lo)]
+        if max(f) <= f_max and min(f) >= f_min:
+            return np.array(f)
         s = 1.0                                  # largest s with f_min <= f_hi + s f_lo <= f_max
         for a, b in zip(f_hi, f_lo):
             if b > 1e-12:
-                s = min(s, (self.f_max - a) / b)
+                s = min(s, (f_max - a) / b)
             elif b < -1e-12:
-                s = min(s, (self.f_min - a) / b)
-        return f_hi + max(0.0, s) * f_lo
+                s = min(s, (f_min - a) / b)
+        s = max(0.0, s)
+        return np.array([a + s * b for a, b in zip(f_hi, f_lo)])
 
 
 class PseudoInverse:

@@ -48,7 +48,9 @@ class ThrusterGeometry:
         return self.B_T_pinv @ tau
 
     def saturate(self, f: np.ndarray) -> np.ndarray:
-        return np.clip(f, self.f_min, self.f_max)
+        """f clipped to [f_min, f_max], as np.clip (a NaN stays NaN) without its per-call
+        overhead (two ufunc calls: a few us less per call on the 2-core machine)."""
+        return np.minimum(np.maximum(f, self.f_min), self.f_max)
 
 
 def load_thrusters(top: Section) -> ThrusterGeometry:

@@ -34,39 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
-from numba import njit
-
-from vehicle.dynamics import coriolis_times_nu, damping_times_nu, matvec, restoring
-from vehicle.kinematics import J, J1, S
 from vehicle.model import VehicleModel
 
+from ._kernels import alpha_out, backstepping_step, pack
 from .base import ControlOutput
 from .underactuated import DOF
-
-
-@njit(cache=True)
-def _alpha_kernel(eta, nu, p_d, v_d_ned, a_d_ned, M, D_derivs, WB, rW, M1, M1_inv, k_e, K_phi, delta):
-    """alpha of eq 3.16 (with phi and S(M1 delta) + Gamma); compiled: it runs 3 times a step."""
-    R = J1(eta[3:6])
-    nu1 = nu[:3].copy()
-    nu2 = nu[3:].copy()
-    e = matvec(R.T, eta[:3] - p_d)                                      # eq 3.5
-    v_d = matvec(R.T, v_d_ned)
-    z1 = nu1 - v_d + k_e * matvec(M1_inv, e)                            # eq 3.9
-    phi = z1 - delta
-    Gamma = S(matvec(M1, v_d)) - M1 @ S(v_d)
-    B_nu = S(matvec(M1, delta)) + Gamma
-    r3 = np.ascontiguousarray(R[2])
-    rhs_lin = -(coriolis_times_nu(M, nu) + damping_times_nu(D_derivs, nu) + restoring(WB, rW, r3))[:3]
-    f1 = rhs_lin + matvec(S(nu2), matvec(M1, nu1))
-    h = (f1 - matvec(M1, matvec(R.T, a_d_ned)) + k_e * z1 - k_e * k_e * matvec(M1_inv, e)
-         + B_nu[:, 0] * nu2[0])                                          # measured roll rate
-    B = np.empty((3, 3))
-    B[:, 0] = np.array([1.0, 0.0, 0.0])
-    B[:, 1] = B_nu[:, 1]
-    B[:, 2] = B_nu[:, 2]
-    alpha = np.linalg.solve(B, -h - matvec(M1_inv, e) - matvec(M1_inv, K_phi * phi))   # eq 3.16
-    return alpha, phi, B_nu, e
 
 
 @dataclass(frozen=True)
@@ -82,13 +54,6 @@ class BacksteppingGains:
             raise ValueError("backstepping gains must be positive")
 
 
-def _shift(ref: Reference, h: float) -> Reference:
-    """The reference at t + h from its derivatives at t (third-order Taylor series)."""
-    p, v, a, j = ref.eta, ref.eta_dot, ref.eta_ddot, ref.eta_dddot
-    return Reference(p + h * v + h * h / 2 * a + h ** 3 / 6 * j, v + h * a + h * h / 2 * j,
-                     a + h * j, j)
-
-
 class Backstepping:
     def __init__(self, model: VehicleModel, gains: BacksteppingGains) -> None:
         self.model = model
@@ -100,6 +65,8 @@ class Backstepping:
         self.M2qr = M[4:6, 4:6].copy()
         self.actuated = (DOF["surge"], DOF["pitch"], DOF["yaw"])
         self.tau_prev = np.zeros(6)
+        self._c = pack(M, model.M_inv, model.params.D_derivs, self.M1, self.M1_inv, self.M2qr, self.M1_sq,
+                       model.WB, model.rW, gains.k_e, gains.K_phi, gains.K_z2, gains.delta, float(gains.fd_eps))
 
     def reset(self) -> None:
         self.tau_prev = np.zeros(6)
@@ -110,31 +77,19 @@ class Backstepping:
         return -(m.C(nu) @ nu + m.D(nu) @ nu + m.g(eta))
 
     def _alpha(self, eta: np.ndarray, nu: np.ndarray, ref: Reference):
-        k, m = self.k, self.model
-        return _alpha_kernel(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
-                             np.ascontiguousarray(ref.eta[:3]), np.ascontiguousarray(ref.eta_dot[:3]),
-                             np.ascontiguousarray(ref.eta_ddot[:3]), m.M, m.params.D_derivs, m.WB, m.rW,
-                             self.M1, self.M1_inv, k.k_e, np.asarray(k.K_phi, dtype=float),
-                             np.asarray(k.delta, dtype=float))
+        """(alpha, phi, S(M1 delta) + Gamma, e) of eq 3.16 at this state (the step's kernel)."""
+        o = np.empty(18)
+        alpha_out(np.concatenate((eta, nu, ref.eta[:3], ref.eta_dot[:3], ref.eta_ddot[:3]), dtype=float), self._c, o)
+        return o[0:3], o[3:6], o[6:15].reshape(3, 3), o[15:18]
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
-        k, m = self.k, self.model
-        alpha, phi, B_nu, e = self._alpha(eta, nu, ref)
-        z2 = nu[4:6] - alpha[1:]                                        # eq 3.18
-        rhs = self._rhs(eta, nu)
-        eta_dot = J(eta) @ nu
-        nu_dot = m.M_inv @ (self.tau_prev + rhs)
-        eps = k.fd_eps
-        a_p = self._alpha(eta + eps * eta_dot, nu + eps * nu_dot, _shift(ref, eps))[0]
-        a_m = self._alpha(eta - eps * eta_dot, nu - eps * nu_dot, _shift(ref, -eps))[0]
-        alpha_dot = (a_p - a_m) / (2 * eps)
-        beta = rhs[4:6] - self.M2qr @ alpha_dot[1:] + B_nu[:, 1:].T @ (self.M1 @ phi)
-        u2 = -(beta + k.K_z2 * z2)                                     # eq 3.22, G2 = I
-        tau = np.array([alpha[0], 0.0, 0.0, 0.0, u2[0], u2[1]])
-        V3 = (0.5 * float(e @ e) + 0.5 * float(phi @ self.M1_sq @ phi)
-              + 0.5 * float(z2 @ self.M2qr @ z2))
-        return ControlOutput(tau=tau, H_s=V3, eta_d=ref.eta, extra={"alpha": alpha})
+        """eqs 3.5-3.22 in one compiled call (``_kernels.backstepping_step``)."""
+        s = np.concatenate((eta, nu, ref.eta[:3], ref.eta_dot[:3], ref.eta_ddot[:3], ref.eta_dddot[:3],
+                            self.tau_prev), dtype=float)
+        out = np.empty(10)
+        backstepping_step(s, self._c, out)
+        return ControlOutput(tau=out[:6], H_s=float(out[6]), eta_d=ref.eta, extra={"alpha": out[7:]})
 
     def applied(self, tau: np.ndarray) -> None:
         """The force the thrusters can actually apply, B_T sat(f) (used in alpha_dot)."""

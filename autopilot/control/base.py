@@ -10,7 +10,6 @@ counted, reported and replaced by the safe output (zero force); it is never sent
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -18,12 +17,21 @@ import numpy as np
 from autopilot.guidance.trajectories import Reference
 
 
-@dataclass
 class ControlOutput:
-    tau: np.ndarray                    # (6,) requested generalised force
-    H_s: float = float("nan")          # shaped Hamiltonian (or the law's Lyapunov function)
-    eta_d: np.ndarray | None = None    # desired pose actually used (LOS attitude for ch 5)
-    extra: dict = field(default_factory=dict)
+    """One step's output (a plain class with slots: one is made per control tick). The arrays
+    are the step's own: the autopilot keeps them in its log row, no law mutates them later."""
+
+    __slots__ = ("tau", "H_s", "eta_d", "extra")
+
+    def __init__(self, tau: np.ndarray, H_s: float = float("nan"), eta_d: np.ndarray | None = None,
+                 extra: dict | None = None) -> None:
+        self.tau = tau                 # (6,) requested generalised force
+        self.H_s = H_s                 # shaped Hamiltonian (or the law's Lyapunov function)
+        self.eta_d = eta_d             # desired pose actually used (LOS attitude for ch 5)
+        self.extra = {} if extra is None else extra
+
+    def __repr__(self) -> str:
+        return f"ControlOutput(tau={self.tau!r}, H_s={self.H_s!r}, eta_d={self.eta_d!r}, extra={self.extra!r})"
 
 
 class Controller(Protocol):
@@ -57,15 +65,15 @@ class SafeController:
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
         # a sum is finite only if every element is (cheaper than np.isfinite on each array)
-        if not math.isfinite(float(eta.sum()) + float(nu.sum())):
+        if not math.isfinite(sum(eta.tolist()) + sum(nu.tolist())):
             return self._safe("non-finite state input")
-        if not math.isfinite(float(ref.eta.sum() + ref.eta_dot.sum() + ref.eta_ddot.sum())):
+        if not math.isfinite(sum(ref.eta.tolist()) + sum(ref.eta_dot.tolist()) + sum(ref.eta_ddot.tolist())):
             return self._safe("non-finite reference")
         try:
             out = self.inner.step(t, eta, nu, ref, dt)
-        except (FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError, ValueError) as exc:
+        except (FloatingPointError, ZeroDivisionError, OverflowError, np.linalg.LinAlgError, ValueError) as exc:
             return self._safe(f"{type(exc).__name__}: {exc}")
-        if not math.isfinite(float(out.tau.sum())):
+        if not math.isfinite(sum(out.tau.tolist())):
             return self._safe("non-finite controller output")
         return out
 

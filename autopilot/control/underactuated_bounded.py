@@ -44,16 +44,17 @@ stability: the criteria are measured on every chapter 5/6 scenario and the two r
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+from math import hypot, tanh
 
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
-from vehicle.kinematics import J
 from vehicle.model import VehicleModel
 
+from ._scalar import J1_rows, ScalarModel, cos, sin, tan, wrap
 from .base import ControlOutput
-from .pch import angle_error
 from .underactuated import DOF, UnderactuatedGains
 
 
@@ -105,10 +106,14 @@ class BoundedUnderactuatedPCH:
         thr = model.params.thrusters
         self.authority = axis_authority(thr.B_T, thr.f_min, thr.f_max)
         M = model.M
-        self.munk = abs(M[1, 1] - M[0, 0])                  # kg, yaw row of C(nu) nu per u v
+        self.munk = float(abs(M[1, 1] - M[0, 0]))           # kg, yaw row of C(nu) nu per u v
         self.m_u = float(M[0, 0])                            # kg, surge mass (turn sideslip)
         self.Y_vv = abs(float(model.params.D_derivs[1, 1]))  # kg/m, sway drag
         self.r_ok = shaping.r_max
+        self._N_max = float(self.authority[5])
+        self._sm = ScalarModel(model)
+        self._mask_t = tuple(self._mask.tolist())
+        self._da = tuple(float(v) for v in gains.D_a)
         self._set_bounds()
         self.u_ok = shaping.u_max
 
@@ -117,8 +122,9 @@ class BoundedUnderactuatedPCH:
         s, q_p, q_a = self.s, self.k.q_pos, self.k.q_ang
         self.k_ang = np.array([np.inf, s.alpha * self.authority[4] / q_a,
                                s.alpha * self.authority[5] / q_a])
-        self.k_z = s.heave_share * self.authority[2] / q_p
-        self.k_h = s.surge_share * self.authority[0] / q_p
+        self.k_z = float(s.heave_share * self.authority[2] / q_p)
+        self.k_h = float(s.surge_share * self.authority[0] / q_p)
+        self._k_theta, self._k_psi = float(self.k_ang[1]), float(self.k_ang[2])
 
     def set_stiffness(self, q_pos: float, q_ang: float) -> None:
         """New q_pos, q_ang from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG); the bounds
@@ -131,7 +137,7 @@ class BoundedUnderactuatedPCH:
         s = self.s
         if abs(v) < 1e-6:
             return s.u_max
-        return float(np.clip(s.beta * self.authority[5] / (self.munk * abs(v)), s.u_min, s.u_max))
+        return min(max(s.beta * self._N_max / (self.munk * abs(v)), s.u_min), s.u_max)
 
     def _rate_cap(self, u: float) -> float:
         """Turn rate whose steady sideslip keeps the Munk moment within beta N_max: in a turn
@@ -140,57 +146,77 @@ class BoundedUnderactuatedPCH:
         s, u = self.s, abs(u)
         if u < 1e-3:
             return s.r_max
-        v_ok = s.beta * self.authority[5] / (self.munk * u)
-        return float(np.clip(v_ok ** 2 * self.Y_vv / (self.m_u * u), s.r_min, s.r_max))
+        v_ok = s.beta * self._N_max / (self.munk * u)
+        return min(max(v_ok ** 2 * self.Y_vv / (self.m_u * u), s.r_min), s.r_max)
+
+    def _grad(self, e: list) -> tuple:
+        """Bounded potential gradient on floats (NED position part, then the three angles)."""
+        q_p, q_a = self.k.q_pos, self.k.q_ang
+        k_h, k_z, k_t, k_p = self.k_h, self.k_z, self._k_theta, self._k_psi
+        n = hypot(e[0], e[1])
+        if n > 1e-9:
+            c = q_p * k_h * tanh(n / k_h)
+            g0, g1 = c * e[0] / n, c * e[1] / n
+        else:
+            g0 = g1 = 0.0
+        return (g0, g1, q_p * k_z * tanh(e[2] / k_z), q_a * e[3],     # phi_t = 0 (phi_d = phi)
+                q_a * k_t * tanh(e[4] / k_t), q_a * k_p * tanh(e[5] / k_p))
+
+    def _potential(self, e: list) -> float:
+        """sum q k^2 log cosh(e / k) on floats."""
+        q_p, q_a = self.k.q_pos, self.k.q_ang
+        k_h, k_z, k_t, k_p = self.k_h, self.k_z, self._k_theta, self._k_psi
+        v = q_p * k_h ** 2 * _logcosh(hypot(e[0], e[1]) / k_h) + q_p * k_z ** 2 * _logcosh(e[2] / k_z)
+        v += 0.5 * q_a * e[3] ** 2
+        v += q_a * (k_t * k_t) * _logcosh(e[4] / k_t) + q_a * (k_p * k_p) * _logcosh(e[5] / k_p)
+        return v
 
     def grad_V(self, eta_t: np.ndarray) -> np.ndarray:
         """Bounded potential gradient (NED position part, then the three angles)."""
-        q_p, q_a = self.k.q_pos, self.k.q_ang
-        out = np.empty(6)
-        e_h = eta_t[:2]
-        n = float(np.hypot(e_h[0], e_h[1]))
-        k_h = self.k_h
-        out[:2] = q_p * k_h * np.tanh(n / k_h) * e_h / n if n > 1e-9 else 0.0
-        out[2] = q_p * self.k_z * np.tanh(eta_t[2] / self.k_z)
-        out[3] = q_a * eta_t[3]                                    # phi_t = 0 (phi_d = phi)
-        out[4:] = q_a * self.k_ang[1:] * np.tanh(eta_t[4:] / self.k_ang[1:])
-        return out
+        return np.array(self._grad(np.asarray(eta_t, dtype=float).tolist()))
 
     def V(self, eta_t: np.ndarray) -> float:
         """The bounded potential, sum q k^2 log cosh(e / k), at the current bounds."""
-        q_p, q_a = self.k.q_pos, self.k.q_ang
-        k_h = self.k_h
-        n = float(np.hypot(eta_t[0], eta_t[1]))
-        v = q_p * k_h ** 2 * _logcosh(n / k_h) + q_p * self.k_z ** 2 * _logcosh(eta_t[2] / self.k_z)
-        v += 0.5 * q_a * eta_t[3] ** 2
-        v += float(np.sum(q_a * self.k_ang[1:] ** 2 * _logcosh(eta_t[4:] / self.k_ang[1:])))
-        return float(v)
+        return self._potential(np.asarray(eta_t, dtype=float).tolist())
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
-        m = self.model
-        eta_t = angle_error(eta, ref.eta)
-        self.u_ok = self._speed_cap(float(nu[1]))
-        self.r_ok = self._rate_cap(float(nu[0]))
-        gV = self.grad_V(eta_t)
-        level = eta.copy()
-        level[3] = 0.0                   # roll-decoupled: errors map through J at phi = 0
-        tau = m.g(eta) - self.D_a @ nu - J(level).T @ gV
-        over = abs(float(nu[0])) - self.u_ok
+        """One step on floats (``_scalar``)."""
+        sm, s = self._sm, self.s
+        x, y, z, phi, theta, psi = eta.tolist()
+        n = nu.tolist()
+        d = ref.eta.tolist()
+        e = [x - d[0], y - d[1], z - d[2], wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])]
+        self.u_ok = u_ok = self._speed_cap(n[1])
+        self.r_ok = r_ok = self._rate_cap(n[0])
+        w0, w1, w2, w3, w4, w5 = self._grad(e)
+        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi)
+        # roll-decoupled: the errors map through J at phi = 0 (cos 0 = 1, sin 0 = 0)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(1.0, 0.0, ct, st, cp, sp)
+        tt = tan(theta)
+        JTw = (r00 * w0 + r10 * w1 + r20 * w2, r01 * w0 + r11 * w1 + r21 * w2,
+               r02 * w0 + r12 * w1 + r22 * w2, w3, w4, tt * w3 + 1.0 / ct * w5)
+        g, da = sm.g(cf, sf, ct, st), self._da
+        tau = [g[i] - da[i] * n[i] - JTw[i] for i in range(6)]
+        over = abs(n[0]) - u_ok
         if over > 0:                     # speed governor: extra surge damping above the cap
-            tau[0] -= self.s.d_speed * over * np.sign(nu[0])
-        over_r = abs(float(nu[5])) - self.r_ok
+            tau[0] -= s.d_speed * over * (1.0 if n[0] > 0 else -1.0)
+        over_r = abs(n[5]) - r_ok
         if over_r > 0:                   # turn-rate governor: extra yaw damping above the cap
-            tau[5] -= self.s.d_rate * over_r * np.sign(nu[5])
-        tau *= self._mask
-        H_s = 0.5 * float(nu @ m.M @ nu) + self.V(eta_t)
-        return ControlOutput(tau=tau, H_s=H_s, eta_d=ref.eta, extra={"u_ok": self.u_ok, "r_ok": self.r_ok})
+            tau[5] -= s.d_rate * over_r * (1.0 if n[5] > 0 else -1.0)
+        mask = self._mask_t
+        H_s = 0.5 * sm.xMx(n) + self._potential(e)
+        return ControlOutput(tau=np.array([tau[i] * mask[i] for i in range(6)]), H_s=H_s, eta_d=ref.eta,
+                             extra={"u_ok": u_ok, "r_ok": r_ok})
 
     def applied(self, tau: np.ndarray) -> None:
         """The law keeps no memory of the applied force."""
 
 
-def _logcosh(x):
+_LOG2 = math.log(2.0)
+
+
+def _logcosh(x: float) -> float:
     """log cosh x without overflow."""
-    a = np.abs(x)
-    return a + np.log1p(np.exp(-2.0 * a)) - np.log(2.0)
+    a = abs(x)
+    return a + math.log1p(math.exp(-2.0 * a)) - _LOG2

@@ -59,16 +59,19 @@ class Pacing:
         self.rho = 1.0
 
     def __call__(self, t: float, p: np.ndarray, trajectory: Trajectory) -> Reference:
+        t = float(t)
         if self.tau is None or self._t is None:
-            self.tau, self._t = float(t), float(t)
-        dt = float(t) - self._t
+            self.tau, self._t = t, t
+        dt = t - self._t
         if dt > 0:
-            self.tau = min(float(t), self.tau + self.rho * dt)     # never ahead of real time
-        self._t = float(t)
+            self.tau = min(t, self.tau + self.rho * dt)                # never ahead of real time
+        self._t = t
         ref = trajectory(self.tau)
-        v = ref.eta_dot[:3]
-        sp = float(np.linalg.norm(v))
-        lag = float((ref.eta[:3] - p[:3]) @ v) / sp if sp > 1e-6 else 0.0
+        r0, r1, r2 = ref.eta.tolist()[:3]
+        v0, v1, v2 = ref.eta_dot.tolist()[:3]
+        p0, p1, p2 = p.tolist()[:3]
+        sp = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        lag = ((r0 - p0) * v0 + (r1 - p1) * v1 + (r2 - p2) * v2) / sp if sp > 1e-6 else 0.0
         self.rho = self.rate(lag)
         return ref
 
@@ -93,21 +96,29 @@ class HeadingFilter:
         if T < 0:
             raise ValueError("the heading filter needs T >= 0 s")
         self.T = float(T)
-        self._x: np.ndarray | None = None
+        self._x: tuple[float, float] | None = None
         self._t: float | None = None
 
     def __call__(self, t: float, angles: np.ndarray) -> np.ndarray:
+        a = np.asarray(angles, dtype=float).tolist()
+        return np.array(self.filter(t, a[0], a[1]))
+
+    def filter(self, t: float, theta: float, psi: float) -> tuple[float, float]:
+        """The filtered (theta_d, psi_d) at time t for the LOS angles (theta, psi), on floats."""
         if self._x is None or self._t is None or self.T == 0:
-            self._x, self._t = np.array(angles, dtype=float), float(t)
-            return self._x.copy()
+            self._x, self._t = (theta, psi), float(t)
+            return self._x
+        x0, x1 = self._x
         dt = float(t) - self._t
         self._t = float(t)
+        pi, two_pi = math.pi, 2 * math.pi
         if dt > 0:
-            d = np.remainder(np.asarray(angles) - self._x + math.pi, 2 * math.pi) - math.pi
-            self._x = self._x + (1.0 - math.exp(-dt / self.T)) * d
+            k = 1.0 - math.exp(-dt / self.T)
+            x0 = x0 + k * ((theta - x0 + pi) % two_pi - pi)
+            x1 = x1 + k * ((psi - x1 + pi) % two_pi - pi)
         # keep psi within pi of the target (the LOS unwraps near the vehicle's yaw)
-        self._x = angles + (np.remainder(self._x - angles + math.pi, 2 * math.pi) - math.pi)
-        return self._x.copy()
+        self._x = (theta + ((x0 - theta + pi) % two_pi - pi), psi + ((x1 - psi + pi) % two_pi - pi))
+        return self._x
 
 
 class LOSGuidance:
@@ -121,8 +132,11 @@ class LOSGuidance:
 
     def __call__(self, t: float, eta: np.ndarray) -> tuple[Reference, Reference]:
         ref = self.trajectory(t) if self.pacing is None else self.pacing(t, eta, self.trajectory)
-        theta_d, psi_d = self.los(eta[:3], ref.eta[:3], ref.eta_dot[:3], eta[5])
+        e = eta.tolist()
+        r = ref.eta.tolist()
+        v = ref.eta_dot.tolist()
+        theta_d, psi_d = self.los.angles(e[0], e[1], e[2], r[0], r[1], r[2], v[0], v[1], v[2], e[5])
         if self.heading_filter is not None:
-            theta_d, psi_d = self.heading_filter(t, np.array([theta_d, psi_d]))
-        eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])        # phi_d = phi (eq 5.1-5.2)
+            theta_d, psi_d = self.heading_filter.filter(t, theta_d, psi_d)
+        eta_d = np.array([r[0], r[1], r[2], e[3], theta_d, psi_d])       # phi_d = phi (eq 5.1-5.2)
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)

@@ -33,11 +33,20 @@ class LineOfSight:
     def __call__(self, p: np.ndarray, p_d: np.ndarray, p_d_dot: np.ndarray,
                  psi_now: float) -> tuple[float, float]:
         """Desired (theta_d, psi_d) pointing from p towards the (look-ahead) target."""
-        d = np.asarray(p_d[:3], dtype=float) - p[:3]
-        speed = math.sqrt(float(p_d_dot[0] ** 2 + p_d_dot[1] ** 2 + p_d_dot[2] ** 2))
-        if self.look_ahead > 0 and speed > 1e-6:
-            d = d + self.look_ahead * np.asarray(p_d_dot[:3]) / speed
-        dx, dy, dz = d
+        x, y, z = np.asarray(p[:3], dtype=float).tolist()
+        xd, yd, zd = np.asarray(p_d[:3], dtype=float).tolist()
+        vx, vy, vz = np.asarray(p_d_dot[:3], dtype=float).tolist()
+        return self.angles(x, y, z, xd, yd, zd, vx, vy, vz, float(psi_now))
+
+    def angles(self, x: float, y: float, z: float, xd: float, yd: float, zd: float,
+               vx: float, vy: float, vz: float, psi_now: float) -> tuple[float, float]:
+        """``__call__`` on floats: vehicle at (x, y, z), reference at (xd, yd, zd) moving at
+        (vx, vy, vz)."""
+        dx, dy, dz = xd - x, yd - y, zd - z
+        speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
+        L = self.look_ahead
+        if L > 0 and speed > 1e-6:
+            dx, dy, dz = dx + L * vx / speed, dy + L * vy / speed, dz + L * vz / speed
         if math.sqrt(dx * dx + dy * dy + dz * dz) >= self.min_distance:
             psi = math.atan2(dy, dx)
             theta = math.atan2(-dz, math.hypot(dx, dy))

@@ -57,25 +57,28 @@ class HoldGuidance:
         if not 0 < r_in < r_out:
             raise ValueError("station keeping needs 0 < r_in < r_out")
         self.point = np.array(point, dtype=float)
+        self._pt = tuple(self.point.tolist())
         self.r_in, self.r_out = float(r_in), float(r_out)
         self._psi_hold: float | None = None
 
     def trajectory(self, t: float) -> Reference:
-        return Reference(np.concatenate([self.point, [0.0, 0.0, 0.0]]), _Z6, _Z6, _Z6)
+        return Reference(np.array([*self._pt, 0.0, 0.0, 0.0]), _Z6, _Z6, _Z6)
 
     def __call__(self, t: float, eta: np.ndarray) -> tuple[Reference, Reference]:
         ref = self.trajectory(t)
-        d = self.point[:2] - eta[:2]
-        dist = math.hypot(d[0], d[1])
+        e = eta.tolist()
+        px, py, pz = self._pt
+        d0, d1 = px - e[0], py - e[1]
+        dist = math.hypot(d0, d1)
         if dist > self.r_out or (self._psi_hold is None and dist > self.r_in):
             self._psi_hold = None
-            psi_d = math.atan2(d[1], d[0])                            # approach (LOS, eq 5.1)
+            psi_d = math.atan2(d1, d0)                                 # approach (LOS, eq 5.1)
         else:
             if self._psi_hold is None:
-                self._psi_hold = float(eta[5])                         # freeze the heading
+                self._psi_hold = e[5]                                  # freeze the heading
             psi_d = self._psi_hold
-        psi_d = eta[5] + math.remainder(psi_d - eta[5], 2 * math.pi)
-        eta_d = np.array([*self.point, eta[3], 0.0, psi_d])
+        psi_d = e[5] + math.remainder(psi_d - e[5], 2 * math.pi)
+        eta_d = np.array([px, py, pz, e[3], 0.0, psi_d])
         return ref, Reference(eta_d, _Z6, _Z6, _Z6)
 
 
@@ -107,6 +110,29 @@ class MissionGuidance:
         self.reached_seq = -1
         self.hold: HoldGuidance | None = None
         self._loiter: HoldGuidance | None = None
+        self._geom: tuple | None = None      # the current leg's geometry (see _leg)
+        # the legs' own segments (leg j from leg j-1's target), for the look-ahead
+        self._segs = [None] + [self._segment(legs[j - 1].target, legs[j].target) for j in range(1, len(legs))]
+
+    @staticmethod
+    def _segment(a: np.ndarray, b: np.ndarray) -> tuple:
+        """(b - a, |b - a|) as floats."""
+        seg = b - a
+        return tuple(seg.tolist()), float(np.linalg.norm(seg))
+
+    def _leg(self) -> tuple:
+        """Geometry of the current leg from _p0, made once per leg: (d, L, seg, psi, theta,
+        vertical) with d the unit direction ([1, 0, 0] for a zero-length leg)."""
+        g = self._geom
+        if g is None or g[0] != self.i:
+            leg = self.legs[self.i]
+            d, L = self._dir(leg)
+            psi = math.atan2(d[1], d[0])
+            theta = -math.atan2(d[2], math.hypot(d[0], d[1]))
+            seg, _ = self._segment(self._p0, leg.target)
+            g = self._geom = (self.i, tuple(d.tolist()), L, seg, psi, theta, self._vertical(leg),
+                              tuple(self._p0.tolist()), tuple(leg.target.tolist()))
+        return g
 
     @property
     def complete(self) -> bool:
@@ -119,14 +145,12 @@ class MissionGuidance:
     def trajectory(self, t: float) -> Reference:
         if self.hold is not None:
             return self.hold.trajectory(t)
-        leg = self.legs[self.i]
-        d, L = self._dir(leg)
-        p = self._p0 + d * min(self._s, L)
-        moving = self._s < L
-        vel = np.concatenate([d * leg.speed, np.zeros(3)]) if moving else _Z6
-        psi = math.atan2(d[1], d[0])
-        theta = -math.atan2(d[2], math.hypot(d[0], d[1]))
-        return Reference(np.concatenate([p, [0.0, theta, psi]]), vel, _Z6, _Z6)
+        _, d, L, _, psi, theta, _, p0, _ = self._leg()
+        speed = self.legs[self.i].speed
+        m = min(self._s, L)
+        eta = np.array([p0[0] + d[0] * m, p0[1] + d[1] * m, p0[2] + d[2] * m, 0.0, theta, psi])
+        vel = (np.array([d[0] * speed, d[1] * speed, d[2] * speed, 0.0, 0.0, 0.0]) if self._s < L else _Z6)
+        return Reference(eta, vel, _Z6, _Z6)
 
     def _dir(self, leg: Leg) -> tuple[np.ndarray, float]:
         seg = leg.target - self._p0
@@ -135,23 +159,25 @@ class MissionGuidance:
 
     def _advance(self, t: float, eta: np.ndarray) -> None:
         leg = self.legs[self.i]
-        d, L = self._dir(leg)
+        _, d, L, _, _, _, vertical, p0, target = self._leg()
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
-        along = float(d @ (eta[:3] - self._p0))                      # vehicle's projection
+        x, y, z = eta.tolist()[:3]
+        along = d[0] * (x - p0[0]) + d[1] * (y - p0[1]) + d[2] * (z - p0[2])   # vehicle's projection
         # the carrot moves at the leg speed (x the path clock's rate), never behind the
         # vehicle's projection (LOS would turn it round), never more than lead_max ahead of it
         rho = 1.0 if self._pace is None else self._pace.rate(self._s - along, 1.0)
         self._s = min(max(self._s + rho * leg.speed * dt, along), max(along, 0.0) + self.lead_max, L)
         if self._surfacing is not None:                              # rising at the target
-            if eta[2] > self.surface_depth:
+            if z > self.surface_depth:
                 return
             self._surfacing = None
             self._next(leg, surfaced=True)
             return
         at_end = self._s >= L - 1e-9
-        near = np.linalg.norm(eta[:3] - leg.target) <= self.accept_radius
-        passed = along >= L and self._loiter is None and leg.loiter_s <= 0 and not self._vertical(leg)
+        dx, dy, dz = x - target[0], y - target[1], z - target[2]
+        near = math.sqrt(dx * dx + dy * dy + dz * dz) <= self.accept_radius
+        passed = along >= L and self._loiter is None and leg.loiter_s <= 0 and not vertical
         if not (at_end and (near or passed)):       # passed: beyond the plane through the
             return                                   # waypoint normal to the leg (no loop back)
         if leg.surface:
@@ -174,6 +200,7 @@ class MissionGuidance:
             self._p0[2] = 0.0
         self._s = 0.0
         self.i += 1
+        self._geom = None
         if self.i >= len(self.legs):
             self.hold = HoldGuidance(self._p0)
 
@@ -189,31 +216,36 @@ class MissionGuidance:
             return self._loiter(t, eta)
         if self._surfacing is not None:                              # rising at the target
             return self._surfacing(t, eta)
-        leg = self.legs[self.i]
-        if self._vertical(leg):                                      # dive / ascent in place
+        if self._leg()[6]:                                           # dive / ascent in place
             if self._vhold is None or self._vhold[0] != self.i:
-                self._vhold = (self.i, HoldGuidance(leg.target))
+                self._vhold = (self.i, HoldGuidance(self.legs[self.i].target))
             return self._vhold[1](t, eta)
         ref = self.trajectory(t)
-        aim = self._along_path(self.look_ahead)
-        theta_d, psi_d = self._aim(eta[:3], aim, _Z6[:3], eta[5])
+        ax, ay, az = self._along(self.look_ahead)
+        e = eta.tolist()
+        theta_d, psi_d = self._aim.angles(e[0], e[1], e[2], ax, ay, az, 0.0, 0.0, 0.0, e[5])
         if self.heading_filter is not None:
-            theta_d, psi_d = self.heading_filter(t, np.array([theta_d, psi_d]))
-        eta_d = np.array([*ref.eta[:3], eta[3], theta_d, psi_d])
+            theta_d, psi_d = self.heading_filter.filter(t, theta_d, psi_d)
+        r = ref.eta.tolist()
+        eta_d = np.array([r[0], r[1], r[2], e[3], theta_d, psi_d])
         return ref, Reference(eta_d, ref.eta_dot, ref.eta_ddot, ref.eta_dddot)
 
-    def _along_path(self, dist: float) -> np.ndarray:
-        """The point ``dist`` m ahead of the carrot along the remaining legs: the LOS look-ahead
-        follows the path round a corner instead of overshooting it (no heading step at a
-        waypoint)."""
-        p0, i, s = self._p0, self.i, self._s
+    def _along(self, dist: float) -> tuple[float, float, float]:
+        """``_along_path`` on floats, with the legs' geometry made once."""
+        _, _, L, seg, _, _, _, p0, _ = self._leg()
+        i, s = self.i, self._s
+        n = len(self.legs)
         while True:
             leg = self.legs[i]
-            seg = leg.target - p0
-            L = float(np.linalg.norm(seg))
-            if s + dist <= L or i + 1 >= len(self.legs) or leg.loiter_s > 0:
-                d = seg / L if L > 1e-9 else np.zeros(3)
-                return p0 + d * min(s + dist, L) if i + 1 < len(self.legs) or s + dist <= L \
-                    else leg.target + d * (s + dist - L)
+            if s + dist <= L or i + 1 >= n or leg.loiter_s > 0:
+                d = (seg[0] / L, seg[1] / L, seg[2] / L) if L > 1e-9 else (0.0, 0.0, 0.0)
+                if i + 1 < n or s + dist <= L:
+                    m = min(s + dist, L)
+                    return p0[0] + d[0] * m, p0[1] + d[1] * m, p0[2] + d[2] * m
+                tx, ty, tz = leg.target.tolist()
+                m = s + dist - L
+                return tx + d[0] * m, ty + d[1] * m, tz + d[2] * m
             dist -= max(L - s, 0.0)
-            p0, i, s = leg.target, i + 1, 0.0
+            p0, i, s = tuple(leg.target.tolist()), i + 1, 0.0
+            seg, L = self._segs[i]
+

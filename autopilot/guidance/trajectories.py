@@ -9,17 +9,27 @@ so the speed is C^2 and the position C^3.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from bisect import bisect_right
 
 import numpy as np
 
 
-@dataclass(frozen=True)
 class Reference:
-    eta: np.ndarray          # (6,) desired position (NED, m) and Euler angles (rad)
-    eta_dot: np.ndarray      # (6,)
-    eta_ddot: np.ndarray     # (6,)
-    eta_dddot: np.ndarray    # (6,)
+    """The reference at one time: a plain class with slots (one or two are made per control
+    tick). Treat it as a value: nothing mutates a Reference or its arrays once made."""
+
+    __slots__ = ("eta", "eta_dot", "eta_ddot", "eta_dddot")
+
+    def __init__(self, eta: np.ndarray, eta_dot: np.ndarray, eta_ddot: np.ndarray,
+                 eta_dddot: np.ndarray) -> None:
+        self.eta = eta               # (6,) desired position (NED, m) and Euler angles (rad)
+        self.eta_dot = eta_dot       # (6,)
+        self.eta_ddot = eta_ddot     # (6,)
+        self.eta_dddot = eta_dddot   # (6,)
+
+    def __repr__(self) -> str:
+        return (f"Reference(eta={self.eta!r}, eta_dot={self.eta_dot!r}, eta_ddot={self.eta_ddot!r}, "
+                f"eta_dddot={self.eta_dddot!r})")
 
 
 class SpeedProfile:
@@ -77,12 +87,14 @@ class Helix:
         self.R, self.z0, self.slope, self.speed = float(radius), float(z0), float(slope), speed
         self.phase = float(phase)
         self.z_max = z_max
+        self._k = 1.0 / math.sqrt(1.0 + self.slope ** 2)      # horizontal share of the path speed
+        self._theta = -math.atan(self.slope)
 
     def __call__(self, t: float) -> Reference:
         s, v, a, j = self.speed(t)
         R = self.R
         # horizontal arc length s_h: the path speed v splits into horizontal and vertical parts
-        k = 1.0 / math.sqrt(1.0 + self.slope ** 2)
+        k = self._k
         sh, vh, ah, jh = s * k, v * k, a * k, j * k
         z, zd, zdd, zddd = self.z0 + self.slope * sh, self.slope * vh, self.slope * ah, self.slope * jh
         if self.z_max is not None and z >= self.z_max:   # reached the bottom: stay there
@@ -97,7 +109,7 @@ class Helix:
         xddd = R * sn * w ** 3 - 3 * R * c * w * wd - R * sn * wdd
         yddd = -R * c * w ** 3 - 3 * R * sn * w * wd + R * c * wdd
         psi = ang + math.pi / 2
-        theta = -math.atan(self.slope) if zd != 0.0 or self.z_max is None else 0.0
+        theta = self._theta if zd != 0.0 or self.z_max is None else 0.0
         eta = np.array([x, y, z, 0.0, theta, psi])
         return Reference(eta,
                          np.array([xd, yd, zd, 0.0, 0.0, w]),
@@ -123,15 +135,21 @@ class Waypoints:
             raise ValueError("consecutive waypoints must differ")
         self.P, self.seg, self.L, self.speed = P, seg, L, float(speed)
         self.s_cum = np.concatenate([[0.0], np.cumsum(L)])
+        # per segment, made once: start, unit direction, yaw and pitch along it
+        self._cum = self.s_cum.tolist()
+        self._legs = []
+        for i in range(len(L)):
+            d = (seg[i] / L[i]).tolist()
+            self._legs.append((tuple(P[i].tolist()), d, math.atan2(d[1], d[0]),
+                               -math.atan2(d[2], math.hypot(d[0], d[1]))))
 
     def __call__(self, t: float) -> Reference:
-        s = min(max(t, 0.0) * self.speed, self.s_cum[-1])
-        i = min(int(np.searchsorted(self.s_cum, s, side="right")) - 1, len(self.L) - 1)
-        d = self.seg[i] / self.L[i]
-        p = self.P[i] + d * (s - self.s_cum[i])
-        moving = s < self.s_cum[-1]
-        psi = math.atan2(d[1], d[0])
-        theta = -math.atan2(d[2], math.hypot(d[0], d[1]))
-        z6 = np.zeros(6)
-        vel = np.concatenate([d * self.speed, np.zeros(3)]) if moving else z6
-        return Reference(np.concatenate([p, [0.0, theta, psi]]), vel, z6.copy(), z6.copy())
+        cum = self._cum
+        s = min(max(t, 0.0) * self.speed, cum[-1])
+        i = min(bisect_right(cum, s) - 1, len(self._legs) - 1)     # np.searchsorted(side="right")
+        p0, d, psi, theta = self._legs[i]
+        a = s - cum[i]
+        eta = np.array([p0[0] + d[0] * a, p0[1] + d[1] * a, p0[2] + d[2] * a, 0.0, theta, psi])
+        v = self.speed
+        vel = (np.array([d[0] * v, d[1] * v, d[2] * v, 0.0, 0.0, 0.0]) if s < cum[-1] else np.zeros(6))
+        return Reference(eta, vel, np.zeros(6), np.zeros(6))

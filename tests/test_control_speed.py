@@ -1,0 +1,148 @@
+"""The per-tick numerical core after the speed rewrite of issue 15 (controllers, guidance, LOS,
+allocation on Python floats; backstepping in one compiled kernel): the same outputs as before,
+replayed from a recording of the code before the rewrite (tests/control_replay.py), and the
+contracts the autopilot relies on (outputs are fresh each tick, the finite-output guard).
+Timing figures are in benchmarks/bench_controllers.py; here only a generous bound."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from autopilot.control.base import ControlOutput, SafeController
+from autopilot.guidance.trajectories import Reference
+from tests import control_replay
+from tests.conftest import ROOT
+
+RECORDED = ROOT / "tests" / "data" / "control_replay.npz"
+
+# Where the old code summed products through BLAS (fused multiply-adds) the float code sums
+# left to right: the controllers' outputs may differ in the last bits (measured: at most
+# 1.5e-14 of max(|value|, 1); the guidance, LOS, trajectories and allocation are identical).
+CONTROLLER_REL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def replay():
+    rec = dict(np.load(RECORDED))
+    return rec, control_replay.run(rec)
+
+
+def _controller_key(k: str) -> bool:
+    return k.split("/")[0] in control_replay.controllers(control_replay._model())
+
+
+def test_the_recording_covers_every_law_form_and_guidance_stage(replay):
+    rec, new = replay
+    assert set(rec) == set(new)
+    names = {k.split("/")[0] for k in rec}
+    assert {"pch_literal", "pch_tracking", "pch_l2", "pch_adaptive", "pch_adaptive_thesis", "upch",
+            "upch_3dof", "bounded", "bounded_3dof", "backstepping", "los_paced", "los_plain", "trajectory",
+            "mission", "hold", "los", "alloc"} <= names
+    seq = rec["mission/seq"]
+    assert seq[-1, 3] == 1 and len(np.unique(seq[:, 0])) == 6          # every leg, then station keeping
+    assert rec["los/n_guarded"][0] > 0                                 # the LOS guard was exercised
+    gov = rec["bounded/extra"]                                         # (r_ok, u_ok): both caps bind
+    assert gov[:, 0].min() < 0.5 and gov[:, 1].min() < 2.0
+
+
+def test_guidance_los_trajectories_and_allocation_are_bit_identical(replay):
+    rec, new = replay
+    diff = [k for k in rec if not _controller_key(k) and not np.array_equal(rec[k], new[k])]
+    assert diff == []
+
+
+def test_controllers_match_the_recording_to_the_last_bits(replay):
+    rec, new = replay
+    worst = {}
+    for k in rec:
+        if _controller_key(k):
+            a, b = rec[k], new[k]
+            assert a.shape == b.shape, k
+            worst[k] = float(np.max(np.abs(a - b) / np.maximum(np.abs(a), 1.0), initial=0.0))
+    assert max(worst.values()) <= CONTROLLER_REL, {k: v for k, v in worst.items() if v > CONTROLLER_REL}
+    # the same to the bit where no sum of products is involved: the desired pose passed through
+    assert all(np.array_equal(rec[k], new[k]) for k in rec if _controller_key(k) and k.endswith("/eta_d"))
+
+
+def test_outputs_are_fresh_each_tick_and_not_mutated_later():
+    """The autopilot keeps out.tau, out.eta_d and out.extra in its log row: a later step must
+    not write into them (no reused output buffers)."""
+    m = control_replay._model()
+    inputs = control_replay.controller_inputs(5)
+    for name, c in control_replay.controllers(m).items():
+        kept = []
+        for (t, eta, nu, e_d, v_d, a_d, j_d) in inputs:
+            out = c.step(t, eta, nu, Reference(e_d, v_d, a_d, j_d), 0.02)
+            c.applied(np.clip(out.tau, -80, 80))
+            kept.append((out, out.tau.copy(), {k: np.copy(v) for k, v in out.extra.items()}))
+        for out, tau, extra in kept:
+            assert np.array_equal(out.tau, tau), name
+            assert all(np.array_equal(out.extra[k], v) for k, v in extra.items()), name
+        assert len({id(o.tau) for o, _, _ in kept}) == len(kept)
+
+
+def test_guidance_references_are_fresh_each_tick():
+    from autopilot.guidance.guidance import HeadingFilter, LOSGuidance, Pacing
+    from autopilot.guidance.los import LineOfSight
+    from autopilot.guidance.trajectories import Helix, SpeedProfile
+    g = LOSGuidance(Helix((0, 0), 20.0, 2.0, 0.0, SpeedProfile(1.0, 10.0, 100.0)), LineOfSight(),
+                    Pacing(), HeadingFilter(1.0))
+    kept = []
+    for k in range(5):
+        ref, des = g(1.0 + 0.02 * k, np.array([20.0, 1.0 * k, 2.0, 0.0, 0.0, 1.6]))
+        kept.append((ref, ref.eta.copy(), des, des.eta.copy()))
+    for ref, r, des, d in kept:
+        assert np.array_equal(ref.eta, r) and np.array_equal(des.eta, d)
+
+
+@pytest.mark.parametrize("bad", ["nan_nu", "huge_nu", "nan_ref"])
+def test_the_guard_still_catches_what_the_float_code_meets(bad):
+    """Non-finite inputs, and finite ones that overflow inside the law, give the safe output
+    (zero force) and a counted fault, never an exception."""
+    m = control_replay._model()
+    (t, eta, nu, e_d, v_d, a_d, j_d), = control_replay.controller_inputs(1)
+    if bad == "nan_nu":
+        nu = nu.copy()
+        nu[2] = np.nan
+    elif bad == "huge_nu":
+        nu = np.full(6, 1e307)                 # finite, but D_a nu overflows
+    else:
+        e_d = e_d.copy()
+        e_d[0] = np.inf
+    for name, c in control_replay.controllers(m).items():
+        s = SafeController(c)
+        out = s.step(t, eta, nu, Reference(e_d, v_d, a_d, j_d), 0.02)
+        assert s.n_faults == 1 and np.array_equal(out.tau, np.zeros(6)), name
+        assert "fault" in out.extra
+
+
+def test_output_and_reference_keep_their_fields():
+    a, b = ControlOutput(np.zeros(6)), ControlOutput(np.ones(6), 2.0, np.ones(6), {"x": 1})
+    assert np.isnan(a.H_s) and a.eta_d is None and a.extra == {} and a.extra is not ControlOutput(np.zeros(6)).extra
+    assert b.H_s == 2.0 and b.extra["x"] == 1
+    z = np.zeros(6)
+    r = Reference(np.ones(6), z, z, z)
+    assert r.eta[0] == 1.0 and r.eta_dddot is z and "Reference(" in repr(r)
+
+
+def test_a_controller_step_is_well_under_a_control_period():
+    """Generous bound (the figures are in benchmarks/bench_controllers.py): the slowest law
+    inside its guard takes well under 1 ms of CPU per step (50 Hz ticks leave 20 ms)."""
+    m = control_replay._model()
+    inputs = control_replay.controller_inputs(64)
+    worst = 0.0
+    for name, c in control_replay.controllers(m).items():
+        s = SafeController(c)
+        refs = [(t, eta, nu, Reference(e_d, v_d, a_d, j_d)) for (t, eta, nu, e_d, v_d, a_d, j_d) in inputs]
+        for (t, eta, nu, r) in refs[:5]:
+            s.step(t, eta, nu, r, 0.02)                      # warm-up (the compiled kernel)
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.process_time()
+            for (t, eta, nu, r) in refs:
+                s.step(t, eta, nu, r, 0.02)
+            best = min(best, (time.process_time() - t0) / len(refs))
+        worst = max(worst, best)
+    assert worst < 1e-3
