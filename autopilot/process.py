@@ -25,10 +25,13 @@ from pathlib import Path
 from bus.inbox import Inbox
 from bus.transport import open_transport
 from bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control
-from hil.clock import DeadlineScheduler, LoopStats
-from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
+from hil.clock import DeadlineScheduler, Histogram, LoopStats, quiet_gc, tune_thread
+from hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
+                        load_for_process, log_event)
 from hil.log import ChunkedLog
-from vehicle.messages import GnssFix, InsSample, PowerSample, ThrusterCommand
+from hil.stalls import StallMeter
+from vehicle.messages import (BeaconFix, DepthSample, GnssFix, InsSample, PowerSample,
+                               ThrusterCommand)
 
 from .core import Autopilot, MemoryLog
 from .factory import build_autopilot, launch_pose
@@ -45,6 +48,8 @@ def fitted_sensors(sensors) -> frozenset[str]:
 
 
 class AutopilotProcess:
+    rt_priority: int = 0          # realtime: SCHED_FIFO priority of the loop (0: normal)
+
     def __init__(self, pa: ProcessArgs, sensor_timeout: float, rate: float | None,
                  phase: float, lockstep_wait: float = 0.5, mavlink=None) -> None:
         self.pa = pa
@@ -57,6 +62,9 @@ class AutopilotProcess:
         self.period = self.ap.period
         self.thrusters = self.ap.actuation.thrusters
         self.mav_errors = 0
+        self.mav_poll_s = 0.0                          # s spent in the MAVLink poll (stalls)
+        self._loop_cpu = (0.0, 0.0)                    # realtime: process CPU s, wall s of the loop
+        self.stalls: StallMeter | None = None
         self.sensor_timeout = sensor_timeout
         self.lockstep_wait = lockstep_wait
         self.lockstep_missing = 0
@@ -67,8 +75,10 @@ class AutopilotProcess:
         self._last_cmd: ThrusterCommand | None = None
         self.command_resends = 0
         self.unexpected_ticks = 0
+        # lockstep: a wait ends on a tick (or control), not on each sample before it
         self.inbox = Inbox(Codec(pa.transport.vehicle, pa.transport.n_thr), clock=time.monotonic,
-                           horizon=self._horizon)
+                           horizon=self._horizon,
+                           wake_on=("tick", "control") if pa.clock == "lockstep" else None)
         self.bridge = None
         self._arrival = {k: -math.inf for k in SAMPLE_KINDS}   # wall time of the last sample
         self._last_fix = math.nan
@@ -100,14 +110,40 @@ class AutopilotProcess:
         self.t0: float | None = None
         self.stats = LoopStats(self.period)
         self.lockstep_waits = 0
+        self.lockstep_busy = Histogram()              # s from a tick's arrival to its command sent
         self._early: list = []
 
     def _warm_up(self) -> None:
-        """One throwaway tick on a copy: loads/compiles the numba kernels before READY."""
-        ap = build_autopilot(self.pa.scenario, MemoryLog())
-        eta0, nu0 = launch_pose(self.pa.scenario)
-        ap.feed([InsSample(0.0, 0.0, eta0[3:], nu0[3:], nu0[:3], eta0[:3])])
-        ap.step(0.02)
+        """Throwaway ticks on a copy before READY, through every path a tick takes: every
+        sample kind fed (so each observer branch and numba kernel is loaded or compiled for
+        the types the loop passes), ticks with and without new samples, the safe and idle
+        commands, saturation, the wire codec both ways, the loop statistics. A first call
+        of any of these in the loop would be a stall of ms (hil/stalls.py measures it)."""
+        sc = self.pa.scenario
+        ap = build_autopilot(sc, MemoryLog())
+        eta0, nu0 = launch_pose(sc)
+        codec = Codec(self.pa.transport.vehicle, self.pa.transport.n_thr)
+        period = ap.period
+        for k in range(12):
+            t = k * period
+            samples = [InsSample(t, t, eta0[3:], nu0[3:], nu0[:3], eta0[:3], seq=k + 1)]
+            if k % 3 == 1:
+                samples.append(DepthSample(t, t, float(eta0[2]), seq=k + 1))
+            if k % 4 == 2:
+                samples.append(BeaconFix(t, t, eta0[:3].copy(), 1.0, seq=k + 1))
+                samples.append(GnssFix(t, t, eta0[:3].copy(), 2.0, seq=k + 1))
+                samples.append(PowerSample(t, t, 16.0, 1.0, 0.0, 1.0, seq=k + 1))
+            if k % 2 == 0:                              # ticks without samples too
+                for m in samples:
+                    codec.decode(codec.encode(m, m.seq), t, expect=m.kind)
+                ap.feed(samples)
+            u = ap.step(t + period)
+            codec.encode(ThrusterCommand(t=t, tick=k, thrust=ap.actuation.thrusters.saturate(u)), k)
+        ap.safe_command()
+        ap.idle(12 * period)
+        st = LoopStats(period)
+        st.tick(0.0, 0.0, 0.0)
+        st.summary()
 
     def _horizon(self, kind: str) -> float:
         """Latest plausible time of a message (see Inbox): lockstep, the next tick's time
@@ -211,12 +247,18 @@ class AutopilotProcess:
             self.mav_errors += 1
             if self.mav_errors == 1:
                 log_event("autopilot", f"MAVLink error (counted): {type(exc).__name__}: {exc}")
+        self.mav_poll_s += time.monotonic() - now
 
     def _gnss_alive(self, t: float) -> bool:
         """A fix measured within ``GNSS_TIMEOUT`` of control time (so: at the surface)."""
         return self._last_gnss is not None and t - self._last_gnss.t_meas < GNSS_TIMEOUT
 
     def run(self) -> None:
+        if self.pa.clock != "lockstep":                # (hil/stalls.py measures each stall)
+            for note in tune_thread(self.rt_priority):     # before the writer: it inherits it
+                log_event("autopilot", note)
+            self.log.start_writer()                    # chunk writes off the loop thread
+            quiet_gc()                                 # after the warm-up, before the loop
         self.handshake(self.pa.ready_timeout)
         log_event("autopilot", f"start: {self.pa.clock}, {self.pa.transport.kind}, "
                   f"{1 / self.period:g} Hz")
@@ -227,13 +269,16 @@ class AutopilotProcess:
             self._realtime()
 
     def _lockstep(self) -> None:
-        pending = []                                   # ticks received, not yet answered
-        early, self._early = self._early, []
+        pending: list = []                             # (arrival, tick) received, not yet answered
+        t_hs = time.monotonic()
+        early = [(t_hs, m) for m in self._early]       # what came with the first tick
+        self._early = []
         while not self._stop and not self.ended:
-            now = time.monotonic()
-            msgs = early + self.inbox.drain(timeout=0.0 if early else 0.2)
+            stamped = early + self.inbox.drain_stamped(timeout=0.0 if early else 0.2)
             early = []
-            for m in self._take(msgs):
+            now = time.monotonic()
+            ticks = {id(m): t_arr for t_arr, m in stamped if m.kind == "tick"}
+            for m in self._take([m for _, m in stamped]):
                 if m.kind != "tick":
                     continue
                 if m.tick == self.next_tick - 1 and not pending and self._last_cmd is not None:
@@ -243,14 +288,15 @@ class AutopilotProcess:
                 if m.tick != self.next_tick + len(pending):
                     self.unexpected_ticks += 1         # not the tick the protocol is at: dropped
                     continue
-                pending.append(m)
+                pending.append((ticks[id(m)], m))
             if not pending:                            # no tick: the plant may be gone
                 self._check_sensors(now, self.t_tick)   # (reported; no command is due)
                 continue
-            tick = pending[0]
-            need = {"ins": tick.n_ins, "depth": tick.n_depth, "beacon": tick.n_beacon,
-                    "gnss": tick.n_gnss, "power": tick.n_power}
-            if any(self.seen[k] < n for k, n in need.items()):
+            t_arr, tick = pending[0]
+            seen = self.seen
+            if seen["ins"] < tick.n_ins or seen["depth"] < tick.n_depth or \
+                    seen["beacon"] < tick.n_beacon or seen["gnss"] < tick.n_gnss or \
+                    seen["power"] < tick.n_power:
                 if tick.tick != self._waited:
                     self._waited = tick.tick
                     self.lockstep_waits += 1           # its samples are still on the way
@@ -272,26 +318,47 @@ class AutopilotProcess:
             t_start = time.perf_counter()
             self._command(tick.t, tick.tick)           # in lockstep every tick is answered
             self.stats.tick(now, 0.0, time.perf_counter() - t_start)
+            self.lockstep_busy.add(time.monotonic() - t_arr)     # tick in -> command out
 
     def _realtime(self) -> None:
         sched = DeadlineScheduler(self.period, t0=self.t0 + self.phase)
         self.stats = sched.stats
-        while not self._stop and not self.ended:
-            sched.wait()
-            now = time.monotonic()
-            t = now - self.t0
-            self._take(self._early + self.inbox.drain())
-            self._early = []
-            self._command(t, sched.k, safe=self._check_sensors(now, t))
-            sched.done()
+        log = self.log
+        meter = self.stalls = StallMeter(self.period, busy=log.writer_busy,
+                                         loop_flush=lambda: log.loop_flush_s)
+        meter.start()
+        c0, w0 = time.process_time(), time.monotonic()
+        try:
+            while not self._stop and not self.ended:
+                sched.wait()
+                now = time.monotonic()
+                meter.begin()
+                mav0 = self.mav_poll_s
+                t = now - self.t0
+                self._take(self._early + self.inbox.drain())
+                self._early = []
+                self._command(t, sched.k, safe=self._check_sensors(now, t))
+                end = sched.done()
+                meter.tick(sched.tick_deadline, sched.tick_start, end, self.mav_poll_s - mav0)
+        finally:
+            meter.stop()
+            self._loop_cpu = (time.process_time() - c0, time.monotonic() - w0)
 
     def finish(self) -> dict:
-        self.log.close()
+        log_error = None
+        try:
+            self.log.close()                           # waits for the writer thread
+        except OSError as exc:                         # a chunk not written: said, not hidden
+            log_error = f"{type(exc).__name__}: {exc}"
+            log_event("autopilot", f"log: {log_error}")
         if self.bridge is not None:
             self.bridge.mav.close()
         out = {"loop": self.stats.summary(), "clock": self.pa.clock,
+               "stalls": self.stalls.summary() if self.stalls is not None else None,
+               "loop_cpu_s": self._loop_cpu[0], "loop_wall_s": self._loop_cpu[1],
+               "log": {**self.log.stats(), "error": log_error},
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
-               "lockstep_waits": self.lockstep_waits,
+               "lockstep_waits": self.lockstep_waits, "lockstep_busy_ms": histogram_ms(self.lockstep_busy),
                "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks,
                "command_resends": self.command_resends, "tx_errors": self._publish.errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
@@ -333,6 +400,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
                     help="realtime: tick this long after the sensor instants (default 1 ms)")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="realtime: run the loop at SCHED_FIFO priority N (1..99; needs "
+                         "CAP_SYS_NICE), so other processes cannot delay its deadlines "
+                         "(default 0: normal scheduling)")
     args = ap.parse_args(argv)
     if args.rate is not None and not 1.0 <= args.rate <= 1000.0:
         print("autopilot: --rate must be within 1..1000 Hz", file=sys.stderr)
@@ -373,6 +444,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     proc = AutopilotProcess(pa, args.sensor_timeout, args.rate, args.phase_ms / 1e3,
                             args.lockstep_wait, mav_cfg)
+    proc.rt_priority = max(0, min(args.rt_priority, 99))
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     code = 0
     try:

@@ -16,6 +16,10 @@ The frame layout (ids, multiplexing, bits, resolution, range of every signal) is
 
 A round trip changes a value by at most half its signal's resolution (time: 5e-5 s), so a
 lockstep run over CAN differs from the in-process run only by this quantisation.
+
+Frames are packed and unpacked by ``FramePacker`` (integer shifts precompiled from the
+cantools messages of the DBC, which stays the one definition); ``encode_cantools`` is the same
+encoding through cantools' own ``Message.encode``, the reference the tests compare with.
 """
 from __future__ import annotations
 
@@ -56,6 +60,93 @@ def n_parts(frame: Frame, n_thr: int) -> int:
     return len(frame.parts)
 
 
+# sources of a signal's value in ``FramePacker`` (besides an index into the wire values)
+_T, _VERSION, _ZERO = -1, -2, -3
+
+
+class FramePacker:
+    """The frames of one message kind, packed and unpacked with precompiled integer shifts.
+
+    Everything comes from the cantools message of the DBC (each signal's start bit, length,
+    sign, scale and offset; MUX / ROLL / SEQ), so the DBC stays the one definition; cantools
+    itself is several times slower per frame. ``tests/test_can.py`` checks that the bytes and
+    values are cantools' own for every message kind. All signals are Intel byte order (the
+    layout has no other), so a frame is one 64-bit little-endian integer."""
+
+    def __init__(self, frame: Frame, dbc_msg: Any, n_thr: int, parts: int) -> None:
+        if any(s.byte_order != "little_endian" or s.is_float for s in dbc_msg.signals):
+            raise ValueError(f"{dbc_msg.name}: only little-endian integer signals are packed")
+        wl = wire.layout(frame.kind, n_thr)
+        at = {name: i0 for name, i0, _, _ in wl.slots}
+        self.frame, self.multiplexed = frame, frame.multiplexed
+        sig = {s.name: s for s in dbc_msg.signals}
+        head = ("MUX", "ROLL") if frame.multiplexed else ("SEQ",)
+        self.head = tuple((sig[h].start, (1 << sig[h].length) - 1) for h in head)
+        # per part: ((Sig, source, start, mask, scale, offset, identity, lo, hi), ...)
+        self.enc: list[tuple] = []
+        # per part: ((name, start, mask, sign bit, scale, offset, identity), ...)
+        self.dec: list[tuple] = []
+        self.rx: list[tuple] = []           # every signal of the parts sent: (name, source, wrap bits)
+        for part in frame.parts[:parts]:
+            enc, dec = [], []
+            for s in part:
+                d = sig[s.name]
+                c = d.conversion
+                ident = c.scale == 1 and c.offset == 0
+                mask = (1 << d.length) - 1
+                src = (_T if s.field == "t" else _VERSION if s.field == "version" else
+                       _ZERO if s.field == "thrust" and s.index >= n_thr else at[s.field] + s.index)
+                enc.append((s, src, d.start, mask, c.scale, c.offset, ident, s.lo, s.hi))
+                dec.append((s.name, d.start, mask, 1 << (d.length - 1) if d.is_signed else 0,
+                            c.scale, c.offset, ident))
+                self.rx.append((s.name, src, s.bits if s.wrap else 0))
+            self.enc.append(tuple(enc))
+            self.dec.append(tuple(dec))
+
+    def pack(self, flat: list[float], t: float, seq: int) -> list[bytes]:
+        """The data bytes of every part; CanRangeError for a value its signal cannot hold."""
+        kind = self.frame.kind
+        out = []
+        for m, part in enumerate(self.enc):
+            if self.multiplexed:
+                (s0, m0), (s1, m1) = self.head
+                bits = ((m & m0) << s0) | ((seq & m1) << s1)
+            else:
+                (s0, m0), = self.head
+                bits = (seq & m0) << s0
+            for s, src, start, mask, scale, offset, ident, lo, hi in part:
+                v = flat[src] if src >= 0 else t if src == _T else \
+                    float(wire.VERSION) if src == _VERSION else 0.0
+                if s.wrap:
+                    if not math.isfinite(v):
+                        raise CanRangeError(f"{kind}.{s.name} = {v} is not finite")
+                    raw = int(v) % (1 << s.bits)
+                else:
+                    if not lo <= v <= hi:
+                        if not math.isfinite(v):
+                            raise CanRangeError(f"{kind}.{s.name} = {v} is not finite")
+                        raise CanRangeError(
+                            f"{kind}.{s.name} = {v:g} {s.unit} outside the CAN range [{s.lo:g}, "
+                            f"{s.hi:g}] ({'int' if s.signed else 'u'}{s.bits} at {s.scale:g} "
+                            f"{s.unit})".rstrip())
+                    raw = round(v) if ident else round((v - offset) / scale)   # as cantools
+                bits |= (raw & mask) << start
+            out.append(bits.to_bytes(8, "little"))
+        return out
+
+    def unpack(self, m: int, data: bytes) -> dict[str, float | int]:
+        """The signals of part ``m`` (cantools' ``decode(data, decode_choices=False)``, without
+        the MUX / ROLL / SEQ signals)."""
+        bits = int.from_bytes(data, "little")
+        out: dict[str, float | int] = {}
+        for name, start, mask, sign, scale, offset, ident in self.dec[m]:
+            r = (bits >> start) & mask
+            if sign and r & sign:
+                r -= mask + 1
+            out[name] = r if ident else r * scale + offset
+        return out
+
+
 class CanCodec:
     """Frame codec for one vehicle (its id 0..15 and thruster count 1..8)."""
 
@@ -78,6 +169,11 @@ class CanCodec:
                     raise ValueError(f"{dbc_path}: frame {base:#x} is {m.name}, expected {name} "
                                      "(regenerate with python -m bus.can_layout)")
         self.parts = {k: n_parts(f, n_thr) for k, f in LAYOUT.items()}
+        self.packers = {k: FramePacker(f, self.dbc_msg[k], n_thr, self.parts[k])
+                        for k, f in LAYOUT.items()}
+        # frame id (vehicle bits masked off) -> (DBC name, kind), from the DBC's messages
+        self.by_id = {m.frame_id & FRAME_ID_MASK: (m.name, self.kind_of_name[m.name])
+                      for m in self.db.messages if m.name in self.kind_of_name}
 
     def frame_id(self, kind: str, role: int | None = None) -> int:
         f = LAYOUT[kind]
@@ -105,10 +201,19 @@ class CanCodec:
         kind = msg.kind
         if kind in NOT_ON_CAN:
             raise ValueError(f"{kind} is not carried on CAN (simulation-only logging)")
-        frame = LAYOUT[kind]
-        spec = wire.SPECS[kind]
         if kind == "thrusters" and len(msg.thrust) != self.n_thr:
             raise ValueError(f"thrusters: {len(msg.thrust)} values, this codec has n_thr = {self.n_thr}")
+        lay = wire.layout(kind, self.n_thr)
+        fid = self.frame_id(kind, getattr(msg, "role", None))
+        data = self.packers[kind].pack(lay.flatten(msg), float(getattr(msg, lay.spec.time_attr)), seq)
+        return [(fid, d) for d in data]
+
+    def encode_cantools(self, msg: Any, seq: int) -> list[tuple[int, bytes]]:
+        """``encode`` through cantools' own ``Message.encode`` (the reference the fast path is
+        tested against; not used on the bus)."""
+        kind = msg.kind
+        frame = LAYOUT[kind]
+        spec = wire.SPECS[kind]
         dbc_msg = self.dbc_msg[kind]
         fid = self.frame_id(kind, getattr(msg, "role", None))
         out = []
@@ -124,9 +229,7 @@ class CanCodec:
                 if s.wrap:
                     v = float(int(v) % (1 << s.bits))
                 elif not s.lo <= v <= s.hi:
-                    raise CanRangeError(
-                        f"{kind}.{s.name} = {v:g} {s.unit} outside the CAN range [{s.lo:g}, {s.hi:g}] "
-                        f"({'int' if s.signed else 'u'}{s.bits} at {s.scale:g} {s.unit})".rstrip())
+                    raise CanRangeError(f"{kind}.{s.name} = {v:g} outside the CAN range")
                 sig[s.name] = v
             out.append((fid, dbc_msg.encode(sig, strict=False)))
         return out
@@ -164,12 +267,11 @@ class CanReceiver:
         if is_extended or fid > 0x7FF:
             self.sink.reject("unknown", "id")
             return
-        try:
-            name = self.codec.db.get_message_by_frame_id(fid).name
-            kind = self.codec.kind_of_name[name]
-        except KeyError:
+        got = self.codec.by_id.get(fid & FRAME_ID_MASK)
+        if got is None:
             self.sink.reject("unknown", "id")
             return
+        name, kind = got
         if kind not in self.subscribe:
             self.ignored[kind] += 1
             return
@@ -179,11 +281,9 @@ class CanReceiver:
         if is_remote or len(data) != 8:
             self.sink.reject(kind, "size" if not is_remote else "malformed")
             return
-        frame = LAYOUT[kind]
-        dbc_msg = self.codec.dbc_msg[kind]
-        if not frame.multiplexed:
-            vals = dbc_msg.decode(data, decode_choices=False)
-            self._finish(kind, name, data[0], 1 << SEQ_BITS, vals)
+        packer = self.codec.packers[kind]
+        if not packer.multiplexed:
+            self._finish(kind, name, data[0], 1 << SEQ_BITS, packer.unpack(0, data))
             return
         mux, roll = data[0] & ((1 << MUX_BITS) - 1), data[0] >> MUX_BITS
         n = self.codec.parts[kind]
@@ -206,7 +306,7 @@ class CanReceiver:
                 self.sink.reject(kind, "incomplete")
                 self._orphan[name] = roll
             return
-        a[2].update(dbc_msg.decode(data, decode_choices=False))
+        a[2].update(packer.unpack(mux, data))
         a[1] = mux + 1
         if a[1] == n:
             del self._asm[name]
@@ -217,28 +317,26 @@ class CanReceiver:
         return raw if last is None else last + ((raw - last) % modulus)
 
     def _finish(self, kind: str, name: str, roll: int, modulus: int, vals: dict[str, Any]) -> None:
-        frame = LAYOUT[kind]
-        spec = wire.SPECS[kind]
         last = self._last.get(name, {})
         new = {"seq": self._unwrap(last.get("seq"), int(roll), modulus)}
-        by_field: dict[str, dict[int, float]] = {}
-        for part in frame.parts[:self.codec.parts[kind]]:
-            for s in part:
-                v = vals[s.name]
-                if s.wrap:
-                    v = new[s.name] = self._unwrap(last.get(s.name), int(v), 1 << s.bits)
-                by_field.setdefault(s.field, {})[s.index] = v
-        if kind == "control" and int(by_field["version"][0]) != wire.VERSION:
+        lay = wire.layout(kind, self.codec.n_thr)
+        flat = [0.0] * lay.n
+        t = version = None
+        for sname, src, wrap_bits in self.codec.packers[kind].rx:
+            v = vals[sname]
+            if wrap_bits:
+                v = new[sname] = self._unwrap(last.get(sname), int(v), 1 << wrap_bits)
+            if src >= 0:
+                flat[src] = float(v)
+            elif src == _T:
+                t = float(v)
+            elif src == _VERSION:
+                version = int(v)
+        if kind == "control" and version != wire.VERSION:
             self.sink.reject(kind, "version")
             return
-        flat: list[float] = []
-        for f in spec.fields:
-            n = self.codec.n_thr if f.n == "thr" else f.n
-            got = by_field[f.name]
-            flat.extend(float(got[i]) for i in range(n))
         try:
-            msg = wire.build(spec, flat, self.codec.n_thr, float(by_field["t"][0]), new["seq"],
-                             self.codec.vehicle, self.clock())
+            msg = lay.build(flat, t, new["seq"], self.codec.vehicle, self.clock())
         except wire.WireError as exc:
             self.sink.reject(kind, exc.reason)
             return

@@ -7,6 +7,10 @@ and ``can_channel``): ``socketcan`` / ``can0`` on a real vehicle, ``remote`` /
 - ``publish(msg)`` numbers the message per kind (seq 0, 1, ...), encodes all of its frames
   first (a value that does not fit raises ``CanRangeError`` and nothing is sent) and sends
   them back to back under a lock, so the parts of two messages of one kind never interleave.
+  ``publish_batch(msgs)`` does the same for several messages in one burst (a lockstep tick
+  after the samples it counts: one send and one wait per tick); on python-can-remote a burst
+  is one socket write of the interface's own binary messages (``remote_writer``), on any other
+  bus ``bus.send`` frame by frame (python-can has no batch send).
   ``truth`` is not carried on CAN: publishing it is a no-op counted in ``not_sent``.
 - A daemon thread reads ``bus.recv(timeout)`` and feeds ``CanReceiver``, which reassembles,
   checks and hands good messages to ``inbox.put`` and counts bad frames with
@@ -25,17 +29,18 @@ benchmarks and HIL runs on one machine.
 from __future__ import annotations
 
 import logging
+import os
 import socket
 import subprocess
 import sys
 import threading
 import time
 from collections import Counter
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import can
 
-from .can_codec import NOT_ON_CAN, CanCodec, CanReceiver
+from .can_codec import NOT_ON_CAN, CanCodec, CanRangeError, CanReceiver
 from .inbox import Inbox
 from .transport import TransportConfig
 
@@ -59,6 +64,7 @@ class CanTransport:
         self._closed = False
         self.bus = bus if bus is not None else can.Bus(
             interface=cfg.can_interface, channel=cfg.can_channel, receive_own_messages=False)
+        self._write = remote_writer(self.bus)        # None: python-can's send, frame by frame
         self._thread = threading.Thread(target=self._run, name=f"can-rx-{cfg.vehicle}", daemon=True)
         self._thread.start()
 
@@ -75,9 +81,40 @@ class CanTransport:
             raise RuntimeError("CanTransport is closed")
         with self._send_lock:
             self._seq[kind] += 1                    # the n-th message of a kind has seq n
-            frames = self.codec.encode(msg, self._seq[kind])
-            for fid, data in frames:
-                self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            self._send(self.codec.encode(msg, self._seq[kind]))
+
+    def publish_batch(self, msgs: Sequence[Any]) -> None:
+        """The frames of several messages (a lockstep tick after the samples it counts) in
+        one burst: one socket write on python-can-remote, back to back otherwise. Each message
+        is numbered and encoded as ``publish`` does; one that does not fit its frames is left
+        out (the others still go) and its CanRangeError is raised after the burst."""
+        if self._closed:
+            raise RuntimeError("CanTransport is closed")
+        error: Exception | None = None
+        with self._send_lock:
+            frames: list[tuple[int, bytes]] = []
+            for msg in msgs:
+                kind = msg.kind
+                if kind in NOT_ON_CAN:
+                    self.not_sent[kind] += 1
+                    continue
+                self._seq[kind] += 1
+                try:
+                    frames += self.codec.encode(msg, self._seq[kind])
+                except (CanRangeError, ValueError) as exc:
+                    error = error or exc
+            if frames:
+                self._send(frames)
+        if error is not None:
+            raise error
+
+    def _send(self, frames: list[tuple[int, bytes]]) -> None:
+        """Frames in order, as one write where the interface allows it (under the send lock)."""
+        if self._write is not None:
+            self._write(frames)
+            return
+        for fid, data in frames:
+            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
 
     def _run(self) -> None:
         errors = 0
@@ -120,6 +157,46 @@ class CanTransport:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def remote_writer(bus: can.BusABC) -> Callable[[list[tuple[int, bytes]]], None] | None:
+    """For a python-can-remote bus: a function that writes frames as that interface's binary
+    messages (``can.binary+json.v1``: one websocket frame per CAN frame, as
+    ``RemoteProtocolBase.send_msg`` makes them, masked as a websocket client must), all of
+    them in one socket write, under the websocket's own send lock. None for any other bus
+    (or another protocol), which then sends with ``bus.send`` frame by frame."""
+    try:
+        from can_remote.client import RemoteBus
+        from can_remote.protocol import BINARY_MESSAGE_TYPE, BINARY_MSG_STRUCT
+    except ImportError:
+        return None
+    proto = getattr(bus, "remote_protocol", None)
+    ws = getattr(proto, "_ws", None)
+    if not isinstance(bus, RemoteBus) or ws is None or not getattr(proto, "_use_binary", False):
+        return None
+    masked = bool(ws.mask)
+
+    def write(frames: list[tuple[int, bytes]]) -> None:
+        out = bytearray()
+        keys = os.urandom(4 * len(frames)) if masked else b""
+        for i, (fid, data) in enumerate(frames):
+            if len(data) > 8:
+                raise ValueError(f"CAN frame {fid:#x}: {len(data)} data bytes")
+            payload = bytes((BINARY_MESSAGE_TYPE,)) + BINARY_MSG_STRUCT.pack(0.0, fid, len(data), 0) + data
+            n = len(payload)                            # <= 23: a one-byte websocket length
+            if masked:
+                key = keys[4 * i:4 * i + 4]
+                mask = (key * (n // 4 + 1))[:n]
+                out += bytes((0x82, 0x80 | n)) + key
+                out += (int.from_bytes(payload, "big") ^ int.from_bytes(mask, "big")).to_bytes(n, "big")
+            else:
+                out += bytes((0x82, n)) + payload
+        with ws._send_lock:
+            if ws.closed:
+                raise can.CanOperationError("python-can-remote: the connection is closed")
+            ws.socket.sendall(out)
+
+    return write
 
 
 class LoopbackCanServer:

@@ -10,15 +10,21 @@ dropped, so that one forged or corrupted message with a far-future time cannot m
 real message after it look stale.
 It never raises into the transport's thread. The owner's loop takes messages with ``drain``
 (non-blocking or with a timeout), in arrival order.
+
+A payload on a carrier topic holds several messages (a lockstep tick with the samples it
+carries, ``wire.CARRIES``): each is checked and counted under its own kind, and the good ones
+are queued together. ``wake_on`` names the kinds whose arrival ends a ``drain`` wait (a
+lockstep loop waits for its tick or command, not for each sample before it); the wait is a C
+queue, so a wake costs one futex, not a Python condition variable.
 """
 from __future__ import annotations
 
 import queue
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from .wire import Codec, WireError, spec_of
 
@@ -35,11 +41,16 @@ class TopicStats:
 
 class Inbox:
     def __init__(self, codec: Codec, clock: Callable[[], float] = time.monotonic,
-                 horizon: Callable[[str], float] | None = None) -> None:
+                 horizon: Callable[[str], float] | None = None,
+                 wake_on: Iterable[str] | None = None) -> None:
         self.codec = codec
         self.clock = clock
         self.horizon = horizon
-        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        # kinds whose arrival ends a drain's wait (None: any); a lockstep loop waits for its
+        # tick or command only, not for every sample that comes before it
+        self.wake_on = frozenset(wake_on) if wake_on is not None else None
+        self._q: deque = deque()                 # batches [(t_arrival, msg), ...], arrival order
+        self._wake: queue.SimpleQueue = queue.SimpleQueue()   # one token per waking batch
         self._lock = threading.Lock()
         self.stats: dict[str, TopicStats] = {}
         self._last: dict[str, tuple[float, int]] = {}    # kind -> (t, seq) of the newest accepted
@@ -56,48 +67,75 @@ class Inbox:
 
     def put(self, kind: str, payload: bytes | Any) -> bool:
         """Take one payload (bytes, or a decoded message from a frame codec) for topic
-        ``kind``; True when it was accepted."""
+        ``kind``; True when it was accepted (a payload carrying several messages: all of
+        them). The messages of one payload are queued together."""
         t_arr = self.clock()
         try:
-            msg = self.codec.decode(bytes(payload), t_arr, expect=kind) \
-                if isinstance(payload, (bytes, bytearray, memoryview)) else payload
-            t = float(getattr(msg, spec_of(msg).time_attr))
-            seq = int(getattr(msg, "seq", 0))
+            if isinstance(payload, (bytes, bytearray, memoryview)):
+                items = self.codec.decode_many(bytes(payload), t_arr, kind)
+            else:
+                items = [(kind, payload)]
+            for _, msg in items:            # what the checks below read, before any is taken
+                if not isinstance(msg, WireError):
+                    float(getattr(msg, spec_of(msg).time_attr)), int(getattr(msg, "seq", 0))
         except WireError as exc:
             self.reject(kind, exc.reason)
             return False
         except Exception:                       # anything else a payload can provoke
             self.reject(kind, "malformed")
             return False
-        if self.horizon is not None and t > self.horizon(kind):
-            self.reject(kind, "future")
-            return False
+        batch = []
+        wake = False
         with self._lock:
-            last = self._last.get(kind)
-            if kind != "control" and last is not None and (t < last[0] or seq <= last[1]):
-                self._stats(kind).bad["stale"] += 1        # older than accepted, or a repeat
-                return False
-            self._last[kind] = (t, seq)
-            self._stats(kind).ok += 1
-        self._q.put((t_arr, msg))
-        return True
+            for k, msg in items:
+                if isinstance(msg, WireError):
+                    self._stats(k).bad[msg.reason] += 1
+                    continue
+                t = float(getattr(msg, spec_of(msg).time_attr))
+                seq = int(getattr(msg, "seq", 0))
+                if self.horizon is not None and t > self.horizon(k):
+                    self._stats(k).bad["future"] += 1
+                    continue
+                last = self._last.get(k)
+                if k != "control" and last is not None and (t < last[0] or seq <= last[1]):
+                    self._stats(k).bad["stale"] += 1          # older than accepted, or a repeat
+                    continue
+                self._last[k] = (t, seq)
+                self._stats(k).ok += 1
+                batch.append((t_arr, msg))
+                wake = wake or self.wake_on is None or k in self.wake_on
+        if batch:
+            self._q.append(batch)
+            if wake:
+                self._wake.put(None)
+        return len(batch) == len(items)
 
     def drain(self, timeout: float = 0.0) -> list[Any]:
-        """All queued messages; with ``timeout`` > 0 wait that long for the first one."""
+        """All queued messages; with ``timeout`` > 0 wait that long for the first one (with
+        ``wake_on``: for the first of those kinds, then take everything queued)."""
         return [m for _, m in self.drain_stamped(timeout)]
 
     def drain_stamped(self, timeout: float = 0.0) -> list[tuple[float, Any]]:
         """As ``drain``, with each message's arrival stamp: [(t_arrival, msg), ...]."""
         out: list[tuple[float, Any]] = []
-        if timeout > 0:
-            try:
-                out.append(self._q.get(timeout=timeout))
-            except queue.Empty:
-                return out
+        wake, q = self._wake, self._q
+        end = time.monotonic() + timeout if timeout > 0 else 0.0
         while True:
-            try:
-                out.append(self._q.get_nowait())
-            except queue.Empty:
+            if timeout > 0 and wake.empty():             # nothing that ends a wait is queued
+                left = end - time.monotonic()
+                if left > 0:
+                    try:
+                        wake.get(timeout=left)
+                    except queue.Empty:
+                        pass
+            while True:                                  # tokens of what is taken now
+                try:
+                    wake.get_nowait()
+                except queue.Empty:
+                    break
+            while q:
+                out.extend(q.popleft())
+            if out or timeout <= 0 or time.monotonic() >= end:
                 return out
 
     def counters(self) -> dict[str, dict[str, int]]:

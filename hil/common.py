@@ -93,6 +93,15 @@ def check_hil_scenario(sc) -> None:
     build_autopilot(sc, MemoryLog())
 
 
+def histogram_ms(h) -> dict:
+    """A ``hil.clock.Histogram`` of seconds as {p50, p99, mean, max, n} in ms (for the stats
+    files; the mean from the bins, the last bin counted at its lower edge)."""
+    import numpy as np
+    mean = float(np.dot(h.counts, np.arange(h.counts.size) + 0.5) * h.res / h.n) if h.n else float("nan")
+    return {"p50": 1e3 * h.percentile(50), "p99": 1e3 * h.percentile(99), "mean": 1e3 * mean,
+            "max": 1e3 * h.max, "n": h.n}
+
+
 def log_event(role: str, text: str) -> None:
     print(f"[{role} {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
@@ -110,6 +119,22 @@ class GuardedSender:
         try:
             self.transport.publish(msg)
         except Exception as exc:
-            self.errors += 1
-            if self.errors == 1:
-                log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")
+            self._error(exc)
+
+    def batch(self, msgs) -> None:
+        """Several messages as one transmission where the transport can (``publish_batch``:
+        a lockstep tick with the samples it carries), else one by one."""
+        send = getattr(self.transport, "publish_batch", None)
+        try:
+            if send is not None:
+                send(msgs)
+            else:
+                for m in msgs:
+                    self.transport.publish(m)
+        except Exception as exc:
+            self._error(exc)
+
+    def _error(self, exc: Exception) -> None:
+        self.errors += 1
+        if self.errors == 1:
+            log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")

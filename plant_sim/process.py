@@ -7,8 +7,10 @@ when none arrived for ``--cmd-timeout`` s (as an ESC does). Truth goes to the ch
 
 Clocks (see ../hil/protocol.md for the lockstep contract):
 - realtime: one plant step per ``dt`` of wall time (deadline scheduler, monotonic clock);
-- lockstep: publish the samples of control tick k and Tick(k), wait for command(k), integrate
-  the control period, repeat. Deterministic; as fast as the two processes allow.
+- lockstep: publish Tick(k) carrying the samples released since Tick(k-1) (one transmission),
+  wait for command(k), integrate the control period, repeat; the log rows and the truth of the
+  period are written after Tick(k+1) is out, while the autopilot computes. Deterministic; as
+  fast as the two processes allow.
 
 ``--mission FILE`` (a scripted mission, configs/missions/*.yaml): the plant applies the
 mission's plant events (beacon outage, current change, thruster failure, sensor dropout,
@@ -32,7 +34,8 @@ from bus.inbox import Inbox
 from bus.transport import open_transport
 from bus.wire import AUTOPILOT, END, PLANT, READY, SAMPLE_KINDS, START, Codec, Control, Tick
 from hil.clock import DeadlineScheduler, Histogram
-from hil.common import GuardedSender, ProcessArgs, add_process_args, load_for_process, log_event
+from hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
+                        load_for_process, log_event)
 from hil.log import ChunkedLog
 from sensors.config import build_sensors
 from vehicle.messages import ThrusterCommand
@@ -77,6 +80,9 @@ class PlantProcess:
         self._ins_pub: deque = deque()               # (t_meas, wall) of INS samples, for latency
         self.latency = Histogram()
         self.tick_resends = 0
+        self.lockstep_wait = Histogram()              # s from Tick(k) sent to command k in
+        self.lockstep_work = Histogram()              # s from command k in to Tick(k+1) sent
+        self._cmd_arrival = 0.0                       # arrival stamp of the last command taken
         self.t0: float | None = None
         self.sched_stats: dict = {}
         self._stop = False
@@ -162,7 +168,7 @@ class PlantProcess:
         log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s")
         self._apply_events()                 # events at the start time act on the first step
         self._record()
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         self.diverged = None
         try:
             if pa.clock == "lockstep":
@@ -173,6 +179,7 @@ class PlantProcess:
             self.diverged = str(exc)
         finally:
             self.wall = time.perf_counter() - wall0
+            self.cpu = time.process_time() - cpu0             # all threads (transport too)
             self._publish(Control(t=self.plant.t, event=END, role=PLANT, pid=os.getpid()))
         return self.stats()
 
@@ -180,11 +187,13 @@ class PlantProcess:
         """Written to plant_stats.json, also when the run stopped early."""
         wall = getattr(self, "wall", 0.0)
         out = {
-            "sim_time_s": self.plant.t, "wall_time_s": wall,
+            "sim_time_s": self.plant.t, "wall_time_s": wall, "cpu_time_s": getattr(self, "cpu", 0.0),
             "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
             "cmd_timeouts": self.cmd_timeouts, "tx_errors": self._publish.errors,
             "tick_resends": self.tick_resends,
+            "lockstep_wait_ms": histogram_ms(self.lockstep_wait),
+            "lockstep_work_ms": histogram_ms(self.lockstep_work),
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k], "burst_dropped": s.n_burst_dropped,
                             "outage": s.n_outage, "outage_lost": s.n_outage_lost,
@@ -226,34 +235,67 @@ class PlantProcess:
                 self._publish(tick)
                 self.tick_resends += 1
                 next_resend = now + resend_s
-            for m in self.inbox.drain(timeout=min(left, next_resend - now, 0.5)):
+            for t_arr, m in self.inbox.drain_stamped(timeout=min(left, next_resend - now, 0.5)):
                 if m.kind == "thrusters":
                     if m.tick == k:
+                        self._cmd_arrival = t_arr
                         return m
                     self.stale_commands += 1
         raise KeyboardInterrupt("stopped by signal")
 
     def _lockstep(self) -> None:
+        """One transmission each way per control tick: Tick(k) carries the samples released
+        since Tick(k-1) (``publish_batch``: one zenoh payload, or one burst of CAN frames);
+        the command answers it. What no one waits for (the log rows, the truth) is done
+        after Tick(k) is out, while the autopilot computes."""
         k = 0
         step = 0
-        while step < self.n_steps and not self._stop:
-            tick = self._tick(k)
-            self._publish(tick)
-            self._take_command(self._wait_command(k, tick), time.monotonic())
-            for _ in range(min(self.every, self.n_steps - step)):
-                self.plant.step(self.u)
-                step += 1
-                self._record()
-                self._apply_events()
-                self._publish_samples()
-                if step % self.pa.truth_every == 0:
-                    self._publish(self.plant.state)
-            k += 1
-        self._publish(self._tick(k, final=True))
+        samples: list = []                            # released since the last tick
+        rows: list = []                               # log rows of the steps since then
+        truths: list = []
+        try:
+            while step < self.n_steps and not self._stop:
+                tick = self._tick(k)
+                self._publish.batch([*samples, tick])
+                t_sent = time.monotonic()
+                if k:
+                    self.lockstep_work.add(t_sent - self._cmd_arrival)
+                samples = []
+                self._flush(rows, truths)
+                cmd = self._wait_command(k, tick)
+                self.lockstep_wait.add(self._cmd_arrival - t_sent)
+                self._take_command(cmd, time.monotonic())
+                u = self.u.copy()                     # held for the whole control period
+                for _ in range(min(self.every, self.n_steps - step)):
+                    p = self.plant
+                    p.step(self.u)
+                    step += 1
+                    rows.append((p.t, p.x.copy(), u, p.current.b.copy(), self.cmd_t))
+                    self._apply_events()
+                    for smp in self.suite.poll(p):
+                        samples.append(smp)
+                        self.published[smp.kind] += 1
+                    if step % self.pa.truth_every == 0:
+                        truths.append(p.state)
+                k += 1
+            self._publish.batch([*samples, self._tick(k, final=True)])
+        finally:                                      # also when the plant diverged
+            self._flush(rows, truths)
+
+    def _flush(self, rows: list, truths: list) -> None:
+        """Log rows and truth states held back during the control period (same rows, same
+        order as ``_record`` writes them), then empty both lists."""
+        for t, x, u, b, cmd_t in rows:
+            self.log.append(t=t, x=x, u=u, b=b, cmd_t=cmd_t)
+        for st in truths:
+            self._publish(st)
+        rows.clear()
+        truths.clear()
 
     # -- realtime ----------------------------------------------------------------------------
     def _realtime(self, t0: float) -> None:
         # the plant never skips a step: after a stall it catches up, so sim time stays wall time
+        self.log.start_writer()                        # chunk writes off the loop (hil/log.py)
         sched = DeadlineScheduler(self.plant.dt, t0=t0 + self.plant.dt, max_burst=10 ** 9)
         last_cmd = t0
         timed_out = False
