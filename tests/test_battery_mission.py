@@ -135,7 +135,9 @@ def test_low_warns_and_the_mission_goes_on_then_critical_surfaces(run):
 def test_the_receiver_has_no_fix_under_water_and_one_at_the_surface(run):
     gps = run["gps"]
     dived = [f for t, f, d in gps if d > 1.0]
-    assert len(dived) >= 8 and set(dived) <= {mav.GPS_FIX_TYPE_NO_FIX}
+    # the streams run on the wall clock: the faster lockstep runs, the fewer 1 Hz reports fall
+    # in the dive (7 at 2x the old speed), so a few suffice to show there is no fix
+    assert len(dived) >= 3 and set(dived) <= {mav.GPS_FIX_TYPE_NO_FIX}
     # under water the receiver is not in use (not an error for QGC's health view)
     assert not any(on for t, on, d in run["gps_enabled"] if d > 1.0)
     assert run["gps_enabled"][-1][1]
