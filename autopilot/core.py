@@ -87,12 +87,6 @@ class ThrusterLag:
         return np.array(mean, dtype=float)
 
 
-def clip(f: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """``np.clip(f, lo, hi)`` for a short float vector and scalar bounds, on Python floats
-    (the same values, NaN kept; a third of the cost for 4 thrusters)."""
-    return np.array([min(max(x, lo), hi) for x in f.tolist()], dtype=float)
-
-
 @dataclass(frozen=True)
 class Actuation:
     """How a law's generalised force reaches the actuator."""
@@ -103,8 +97,7 @@ class Actuation:
 
     def __post_init__(self) -> None:
         thr = self.thrusters                   # constants of the per-tick path
-        object.__setattr__(self, "_lo", float(thr.f_min))
-        object.__setattr__(self, "_hi", float(thr.f_max))
+        object.__setattr__(self, "_sat", thr.saturate)
         object.__setattr__(self, "_B", thr.B_T)
 
     def command(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,15 +110,15 @@ class Actuation:
         f = self.allocate(tau)
         B = self._B
         if self.ideal:
-            return B @ f, B @ clip(f, self._lo, self._hi)
-        return f, B @ clip(f, self._lo, self._hi)
+            return B @ f, B @ self._sat(f)
+        return f, B @ self._sat(f)
 
     def applied(self, u: np.ndarray, lag: ThrusterLag | None = None) -> np.ndarray:
         """The generalised force the actuator applies for command u: saturation, and the
         thrusters' lag when ``lag`` is given (advanced one period); the ideal actuator: u."""
         if self.ideal:
             return u
-        f = clip(u, self._lo, self._hi) if lag is None else lag.step(u)
+        f = self._sat(u) if lag is None else lag.step(u)
         return self._B @ f
 
     def zero(self) -> np.ndarray:

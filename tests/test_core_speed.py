@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.core import Actuation, Autopilot, MemoryLog, ThrusterLag, clip, fix_counts
+from autopilot.core import Actuation, Autopilot, MemoryLog, ThrusterLag, fix_counts
 from tests.conftest import ROOT
 from vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, PlantState, PowerSample, ThrusterCommand
 
@@ -139,7 +139,7 @@ def test_thruster_lag_and_saturation_are_the_vector_formulas_bit_for_bit():
         f = s + (f - s) * lag.a
         mean = lag.step(u)
         assert mean.tobytes() == mean_ref.tobytes() and lag.f.tobytes() == f.tobytes()
-        assert clip(u, thr.f_min, thr.f_max).tobytes() == s.tobytes()
+        assert thr.saturate(u).tobytes() == s.tobytes()
         if k % 50 == 3:                         # a NaN state: start again from zero
             lag.f = np.zeros(thr.n)
             f = np.zeros(thr.n)
