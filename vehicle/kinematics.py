@@ -22,6 +22,13 @@ def S(lam: np.ndarray) -> np.ndarray:
 
 
 @register_jitable
+def J1_rows(cf: float, sf: float, ct: float, st: float, cp: float, sp: float) -> tuple:
+    """J1(eta2) of eq 2.3 (the rotation body -> NED), row-major, from the angles' cos / sin."""
+    return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
+            sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st,
+            -st, ct * sf, cf * ct)
+
+
 def J1(eta2: np.ndarray) -> np.ndarray:
     """Linear-velocity transform body -> NED, eq 2.3 (a rotation matrix)."""
     cf, sf = math.cos(eta2[0]), math.sin(eta2[0])

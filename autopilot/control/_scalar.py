@@ -16,6 +16,7 @@ from typing import Callable
 
 import numpy as np
 
+from vehicle.kinematics import J1_rows  # noqa: F401  (the laws take it from here)
 from vehicle.model import VehicleModel
 
 cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
@@ -24,13 +25,6 @@ cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
 def wrap(a: float) -> float:
     """Angle wrapped to (-pi, pi], as ``vehicle.kinematics.wrap_angle``."""
     return atan2(sin(a), cos(a))
-
-
-def J1_rows(cf: float, sf: float, ct: float, st: float, cp: float, sp: float) -> tuple:
-    """J1(eta2) of eq 2.3 (the rotation body -> NED), row-major, from the angles' cos / sin."""
-    return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
-            sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st,
-            -st, ct * sf, cf * ct)
 
 
 def _straight_line(name: str, args: str, rows: list[list[str]]) -> Callable:

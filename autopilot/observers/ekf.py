@@ -43,6 +43,7 @@ from typing import Sequence
 
 import numpy as np
 
+from vehicle.kinematics import J1_rows
 from vehicle.messages import DepthSample, InsSample, PositionFix, SensorSample
 from vehicle.model import VehicleModel
 
@@ -88,9 +89,7 @@ def f_and_jacobian(x: Sequence[float], tau: Sequence[float], c: ModelConstants,
     phi, th, psi, u, v, w, p, q, r = x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11]
     cf, sf, ct, st, cp, sp, tt = (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
                                   math.cos(psi), math.sin(psi), math.tan(th))
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-    r20, r21, r22 = -st, ct * sf, cf * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)
     j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
     n0 = r00 * u + r01 * v + r02 * w
     n1 = r10 * u + r11 * v + r12 * w

@@ -40,6 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
+from vehicle.kinematics import J1_rows
 from vehicle.messages import DepthSample, InsSample, SensorSample
 from vehicle.model import VehicleModel
 
@@ -174,9 +175,7 @@ class PCHObserver:
             h = min(h_max, t_end - t)
             cf, sf, ct, st, cp, sp, tt = cos(x3), sin(x3), cos(x4), sin(x4), cos(x5), sin(x5), tan(x4)
             # J1 (eq 2.3), J2 (eq 2.5, corrected last row)
-            r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-            r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-            r20, r21, r22 = -st, ct * sf, cf * ct
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)
             j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
             ed0 = r00 * u + r01 * v + r02 * w
             ed1 = r10 * u + r11 * v + r12 * w
