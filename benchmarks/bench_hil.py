@@ -59,6 +59,10 @@ def main() -> None:
                     help="busy-loop processes running alongside the realtime runs")
     ap.add_argument("--rt-priority", type=int, default=20, metavar="N",
                     help="SCHED_FIFO priority of the autopilot loop in the FIFO run (default 20)")
+    ap.add_argument("--mcap-pairs", type=int, default=1, metavar="N",
+                    help="lockstep over zenoh with and without the MCAP logs, N alternated pairs "
+                         "(the cost per pair and the median are printed; default 1)")
+    ap.add_argument("--no-can", action="store_true", help="lockstep: skip the CAN run")
     ap.add_argument("--compare-with", type=Path, default=None, metavar="DIR",
                     help="a checkout of older code: its 400 Hz realtime run is added as 'before'")
     args = ap.parse_args()
@@ -69,13 +73,14 @@ def main() -> None:
         over["reference"] = {"t_ramp": min(60.0, args.duration / 4)}
     tmp = Path(tempfile.mkdtemp(prefix="bench_hil_"))
     if not args.rt_only:
-        lockstep(con, over, args.duration, tmp)
+        lockstep(con, over, args.duration, tmp, args.mcap_pairs, not args.no_can)
     if not args.lockstep_only:
         realtime(con, args.rt_duration, args.load, tmp, args.compare_with, args.rt_priority)
     con.print(f"(runs kept in {tmp})")
 
 
-def lockstep(con: Console, over: dict, duration: float, tmp: Path) -> None:
+def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 1,
+             can: bool = True) -> None:
     """Lockstep over zenoh and CAN beside the in-process batch run and beside the floor of
     each transport: two empty hops per tick (``auv/bus/pingpong.py``: a ping-pong of empty
     messages between two processes over the same transport), measured just before the run.
@@ -103,12 +108,15 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path) -> None:
         t.add_column(c, justify="right")
     t.add_row("batch", f"{wall_batch:.1f}", f"{rtf_batch:.1f}x", "1", f"{tick_batch:.3f}",
               "", "", "", "", f"{closed_loop_metrics(sc, res)['rms_pos_error_m']:.3f}")
-    mcap_cost: dict[str, float] = {}                         # run -> ms per tick (MCAP on / off)
-    for transport, extra in (("zenoh", []), ("zenoh", ["--no-mcap"]), ("can", [])):
+    mcap_cost: dict[str, list[float]] = {}               # run -> ms per tick (MCAP on / off)
+    runs = [("zenoh", []), ("zenoh", ["--no-mcap"])] * max(pairs, 1) + ([("can", [])] if can else [])
+    floors: dict[str, dict] = {}
+    for i, (transport, extra) in enumerate(runs):
         name = transport + (" --no-mcap" if extra else "")
-        if not extra:
-            floor = measure(transport, n=500, repeats=4, log_dir=tmp)
-        out = tmp / f"lockstep_{transport}{'_nomcap' if extra else ''}"
+        if transport not in floors:
+            floors[transport] = measure(transport, n=500, repeats=4, log_dir=tmp)
+        floor = floors[transport]
+        out = tmp / f"lockstep_{transport}{'_nomcap' if extra else ''}_{i}"
         rcs = launch(SC, out, transport, "lockstep", over, timeout=duration * 2 + 300, echo=con.print,
                      extra_plant=extra, extra_autopilot=extra)
         if rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
@@ -122,7 +130,7 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path) -> None:
         split = (f"{ps['lockstep_work_ms']['mean']:.3f} / {ps['lockstep_wait_ms']['mean']:.3f}, "
                  f"{ast['lockstep_busy_ms']['mean']:.3f}")
         if transport == "zenoh":
-            mcap_cost[name] = per_tick
+            mcap_cost.setdefault(name, []).append(per_tick)
         t.add_row(name, f"{ps['wall_time_s']:.1f}", f"{ps['real_time_factor']:.1f}x",
                   f"{ps['real_time_factor'] / rtf_batch:.2f}", f"{per_tick:.3f}",
                   f"{per_tick - tick_batch:.3f}", f"{floor['p50_ms']:.3f} / {floor['mean_ms']:.3f}",
@@ -133,10 +141,16 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path) -> None:
               "floor's mean. plant work: command in -> next tick out; wait: tick out -> command in; "
               "ap busy: tick in -> command out (means)")
     if len(mcap_cost) == 2:                       # the processes' MCAP logs (auv/hil/mcap_log.py)
-        on, off = mcap_cost["zenoh"], mcap_cost["zenoh --no-mcap"]
-        con.print(f"MCAP logging (plant.mcap + autopilot.mcap, zenoh): {on:.3f} ms/tick on, {off:.3f} "
-                  f"off: factor {off / on:.3f} (speed with / without), logging {on - off:+.3f} ms "
-                  f"= {100 * (on - off) / off:+.1f} % of a tick")
+        shares = []
+        for on, off in zip(mcap_cost["zenoh"], mcap_cost["zenoh --no-mcap"]):
+            shares.append(100 * (on - off) / off)
+            con.print(f"MCAP logging (plant.mcap + autopilot.mcap, zenoh): {on:.3f} ms/tick on, "
+                      f"{off:.3f} with --no-mcap: factor {off / on:.3f} (speed with / without), "
+                      f"logging {on - off:+.3f} ms = {shares[-1]:+.1f} % of a tick")
+        if len(shares) > 1:
+            con.print(f"MCAP logging over {len(shares)} alternated pairs: median "
+                      f"{sorted(shares)[len(shares) // 2]:+.1f} % of a tick (each: "
+                      + ", ".join(f"{x:+.1f}" for x in shares) + ")")
 
 
 def realtime(con: Console, rt_duration: float, load: int, tmp: Path,

@@ -256,19 +256,29 @@ def test_bad_input_is_counted_and_dropped_not_raised(tmp_path):
     assert run.counts.get("/estimate") == 1 and np.isnan(run.columns("/estimate")["nu"]).all()
 
 
-def test_the_autopilot_sink_writes_the_rows_of_the_log(tmp_path):
-    """The LogSink the autopilot process hands its Autopilot: its row becomes the tick topics."""
+@pytest.mark.parametrize("deferred", [False, True])
+def test_the_autopilot_sink_writes_the_rows_of_the_log(tmp_path, deferred):
+    """The LogSink the autopilot process hands its Autopilot: its row becomes the tick topics.
+    Deferred (the process): a row is held until ``write()``, after the command is out."""
     from autopilot.core import MemoryLog, row_keys
     rec = Recorder(tmp_path / "sink.mcap", view_rate=0)
-    sink, mem = rec.autopilot_sink(), MemoryLog()
+    sink, mem = rec.autopilot_sink(deferred=deferred), MemoryLog()
     keys = row_keys(observer=True, theta=False, pacing=True)
     rng = np.random.default_rng(3)
+    written = 0
     for k in range(50):
         vals = (rng.normal(size=6), rng.normal(size=6), k // 10, k // 25, 0.02 * k,
                 rng.normal(size=6), rng.normal(size=6), rng.normal(size=6), rng.normal(size=4),
                 rng.normal(size=6), float(rng.random()), float(rng.random()))
         sink.append_row(keys, vals)
         mem.append_row(keys, vals)
+        if deferred:
+            assert rec.counts.get("/command", 0) == written   # held, not yet written
+            if k % 7 != 3:                                    # sometimes two ticks at once
+                sink.write()
+                written = k + 1
+                assert rec.counts["/command"] == written
+    sink.write()
     rec.close()
     log, want = read_run(tmp_path / "sink.mcap").autopilot_log(), mem.arrays()
     assert set(log) == set(want)

@@ -65,8 +65,9 @@ class AutopilotProcess:
                     else NullLog(pa.out, "autopilot"))
         self._counters_at = -math.inf                  # sim time of the last /observer/counters
         self._mav_mode: tuple | None = None            # MAVLink (mode, armed, failsafes) logged
-        self.ap: Autopilot = build_autopilot(sc, self.log if self.rec is None
-                                             else self.rec.autopilot_sink())
+        # the MCAP rows of a tick are written after its command is out (``_command``)
+        self._sink = None if self.rec is None else self.rec.autopilot_sink(deferred=True)
+        self.ap: Autopilot = build_autopilot(sc, self.log if self._sink is None else self._sink)
         if rate is not None:
             self.ap.period = 1.0 / rate
         self.period = self.ap.period
@@ -267,6 +268,8 @@ class AutopilotProcess:
             u = self.ap.step(t) if run else self.ap.idle(t)
         self._last_cmd = ThrusterCommand(t=t, tick=tick, thrust=self.thrusters.saturate(u))
         self._publish(self._last_cmd)
+        if self._sink is not None:
+            self._sink.write()                         # the tick's rows, now that u is out
         if self.live is not None:
             self.live.tick_autopilot(t, self.ap, self._last_cmd.thrust, self.safe, self.bridge)
         if self.bridge is not None:
@@ -419,6 +422,7 @@ class AutopilotProcess:
                "live": self.live.stats() if self.live is not None else None}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))
         if self.rec is not None:                      # /run/end, then the summary and footer
+            self._sink.write()
             c = out["counters"]
             self.rec.log_counters(self.t_tick, c)
             self.rec.close(end={"controller_faults": out["faults"], "last_fault": out["last_fault"],

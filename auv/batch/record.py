@@ -17,8 +17,24 @@ import math
 import numpy as np
 
 from auv.record.info import DEFAULT_ORIGIN, recorder_for, run_info  # noqa: F401 (re-exported)
+from auv.record import view
 from auv.record.recorder import Recorder, measurement_bytes, view_indices
 from auv.record.topics import SENSOR_MEASUREMENT, sensor_topic
+
+
+VIEWER = ("/tf", "/viz/pose", "/viz/scene", "/viz/fix", "/viz/estimate", "/viz/reference")
+
+
+def _view_poses(rec: Recorder, topic: str, t: list[float], rows: list[int], eta) -> tuple:
+    """The stream of a pose viewer topic at the view rows (rows whose eta is not finite
+    are left out, as ``Recorder.view_pose`` leaves them)."""
+    if rec.view_logger(topic) is None or not rows:
+        return topic, [], []
+    E = np.asarray(eta, float)[rows]
+    keep = np.isfinite(E).all(axis=1).tolist()
+    ts = [t[k] for k, ok in zip(rows, keep) if ok]
+    stamp, pif = view.timestamp, view.pose_in_frame
+    return topic, ts, [pif(stamp(tk), p) for tk, p in zip(ts, view.poses_euler(E[keep]))]
 
 
 def record_closed_loop(rec: Recorder, cl, events=None) -> None:
@@ -65,9 +81,14 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
         "/truth", t=T, position=sim.position, quaternion=sim.quaternion, euler=sim.euler,
         nu=sim.nu, thrust=sim.thrust, tau=sim.tau, u=sim.u, b=sim.b)))
     vi = view_indices(T, rec.view_rate)
-    streams.append(("view", T[vi].tolist(),
-                    [lambda j=j: rec.view_truth(float(T[j]), sim.position[j], sim.quaternion[j],
-                                                sim.thrust[j]) for j in vi]))
+    views: dict[str, tuple[list[float], list[bytes]]] = {}    # viewer topic -> (times, bytes)
+    for j, tj in zip(vi, T[vi].tolist()):
+        for topic, payload in rec.view_truth_bytes(tj, sim.position[j], sim.quaternion[j],
+                                                   sim.thrust[j]):
+            ts, ps = views.setdefault(topic, ([], []))
+            ts.append(tj)
+            ps.append(payload)
+    streams += [(topic, ts, ps) for topic, (ts, ps) in views.items()]
     tc = log.get("t")
     if tc is not None and len(tc):
         m = len(tc)
@@ -81,16 +102,12 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
             streams.append(("/estimate", tcl, rec.pack_rows(
                 "/estimate", t=tc, eta=log["est_eta"], nu=log["est_nu"],
                 fixes_accepted=log["fixes_accepted"], fixes_rejected=log["fixes_rejected"])))
-            streams.append(("view", [tcl[k] for k in vi],
-                            [lambda k=k: rec.view_pose("/viz/estimate", tcl[k], log["est_eta"][k])
-                             for k in vi]))
+            streams.append(_view_poses(rec, "/viz/estimate", tcl, vi, log["est_eta"]))
         slip = log.get("path_slip")
         streams.append(("/reference", tcl, rec.pack_rows(
             "/reference", t=tc, ref_eta=log["ref_eta"], eta_d=log["eta_d"],
             path_slip=np.full(m, math.nan) if slip is None else slip)))
-        streams.append(("view", [tcl[k] for k in vi],
-                        [lambda k=k: rec.view_pose("/viz/reference", tcl[k], log["ref_eta"][k])
-                         for k in vi]))
+        streams.append(_view_poses(rec, "/viz/reference", tcl, vi, log["ref_eta"]))
         th = log.get("theta_hat")
         streams.append(("/command", tcl, rec.pack_rows(
             "/command", t=tc, tau_cmd=log["tau_cmd"], u_cmd=log["u_cmd"], tau_obs=log["tau_obs"],
@@ -102,7 +119,8 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
     starts = np.cumsum([0] + [len(ts) for _, ts, _ in streams])
     which = rank[order]
     log_time = np.where(times > 0, np.floor(times * 1e9 + 0.5), 0).astype(np.int64)[order]
-    logs = [rec.raw_logger(topic) if topic not in ("event", "view") else None
+    logs = [None if topic == "event" else
+            rec.view_logger(topic) if topic in VIEWER else rec.raw_logger(topic)
             for topic, _, _ in streams]
     items = [it for _, _, it in streams]
     for i, k, lt in zip(which.tolist(), (order - starts[which]).tolist(), log_time.tolist()):
@@ -112,7 +130,7 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
         else:
             raw(items[i][k], lt, None)
     for topic, ts, _ in streams:
-        if topic not in ("event", "view"):
+        if topic != "event" and topic not in VIEWER:
             rec.counted(topic, len(ts))
     t_end = float(T[-1])
     if sim.diverged_at is not None:

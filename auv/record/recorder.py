@@ -40,11 +40,9 @@ from typing import Any, Iterable
 import foxglove
 import numpy as np
 from foxglove import Channel, Context, Schema
-from foxglove.channels import (FrameTransformsChannel, GeoJsonChannel, LocationFixChannel,
-                               LogChannel, PoseInFrameChannel, SceneUpdateChannel)
+from foxglove.channels import GeoJsonChannel, LogChannel
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-from auv.vehicle.kinematics import quat_from_euler
 from auv.vehicle.mission import Origin
 
 from . import cdr
@@ -160,15 +158,19 @@ class Recorder:
         self._view_dt = 1.0 / view_rate if view_rate > 0 else math.inf
         self._next_view = {"truth": -math.inf, "estimate": -math.inf, "reference": -math.inf}
         self._fox: dict[str, Any] = {}
+        self._pb: dict[str, Any] = {}          # viewer topic -> raw log of protobuf bytes
         if view_rate > 0:
-            self._fox = {"/tf": FrameTransformsChannel("/tf", context=self.context),
-                         "/viz/pose": PoseInFrameChannel("/viz/pose", context=self.context),
-                         "/viz/estimate": PoseInFrameChannel("/viz/estimate", context=self.context),
-                         "/viz/reference": PoseInFrameChannel("/viz/reference", context=self.context),
-                         "/viz/scene": SceneUpdateChannel("/viz/scene", context=self.context)}
+            names = ["/tf", "/viz/pose", "/viz/estimate", "/viz/reference", "/viz/scene"]
             if origin is not None:
-                self._fox["/viz/fix"] = LocationFixChannel("/viz/fix", context=self.context)
+                names.append("/viz/fix")
                 self._fox["/viz/mission"] = GeoJsonChannel("/viz/mission", context=self.context)
+            for topic in names:                # the SDK's schemas, our bytes (auv.record.pb)
+                ch = Channel(topic, schema=view.SCHEMAS[topic], message_encoding="protobuf",
+                             context=self.context)
+                self._fox[topic] = ch
+                base = getattr(ch, "base", None)
+                self._pb[topic] = base.log if base is not None else \
+                    (lambda b, t, _s, _ch=ch: _ch.log(b, log_time=t))
         self._fox["/log"] = LogChannel("/log", context=self.context)
         self._scene = view.Scene(vehicle) if (vehicle is not None and "/viz/scene" in self._fox) else None
         self._geo = view.Geodetic(origin) if "/viz/fix" in self._fox else None
@@ -410,10 +412,12 @@ class Recorder:
             return
         self._put("/loop", t, payload)
 
-    def autopilot_sink(self) -> "AutopilotSink":
+    def autopilot_sink(self, deferred: bool = False) -> "AutopilotSink":
         """A ``LogSink`` for ``autopilot.core.Autopilot``: its row each tick becomes
-        ``/estimate`` (with an observer), ``/reference`` and ``/command``."""
-        return AutopilotSink(self)
+        ``/estimate`` (with an observer), ``/reference`` and ``/command``. ``deferred``: the
+        rows are only held (by reference) until ``sink.write()``, so that a process writes
+        them after its command is out, off the lockstep's critical path."""
+        return AutopilotSink(self, deferred)
 
     # ------------------------------------------------------------------ events, rare
     def log_info(self, t: float, info: dict) -> None:
@@ -465,33 +469,46 @@ class Recorder:
     def view_truth(self, t: float, position, quaternion, thrust) -> None:
         """The viewer topics of the true state (/tf, /viz/pose, /viz/scene, /viz/fix) now,
         whatever the view rate (``log_truth`` calls it at the view rate)."""
-        fox = self._fox
-        if not fox or "/viz/pose" not in fox:
-            return
-        stamp = view.timestamp(t)
         lt = ns(t)
+        out = self._pb
+        for topic, payload in self.view_truth_bytes(t, position, quaternion, thrust):
+            out[topic](payload, lt, None)
+
+    def view_truth_bytes(self, t: float, position, quaternion, thrust) -> list[tuple[str, bytes]]:
+        """(topic, protobuf bytes) of ``view_truth``'s messages, in their order (none without
+        the viewer topics); for a writer that logs them itself (``auv.batch.record``)."""
+        if "/viz/pose" not in self._pb:
+            return []
+        stamp = view.timestamp(t)
         pose = view.pose(position, quaternion)
-        fox["/tf"].log(view.transforms(stamp, pose), log_time=lt)
-        fox["/viz/pose"].log(view.pose_in_frame(stamp, pose), log_time=lt)
+        out = [("/tf", view.transforms(stamp, pose)), ("/viz/pose", view.pose_in_frame(stamp, pose))]
         if self._scene is not None:
-            fox["/viz/scene"].log(self._scene.update(stamp, thrust), log_time=lt)
+            out.append(("/viz/scene", self._scene.update(stamp, thrust)))
         if self._geo is not None:
-            fox["/viz/fix"].log(view.location_fix(stamp, self._geo, position), log_time=lt)
+            out.append(("/viz/fix", view.location_fix(stamp, self._geo, position)))
+        return out
 
     def view_pose(self, topic: str, t: float, eta) -> None:
         """A PoseInFrame (``/viz/estimate``, ``/viz/reference``) of a pose eta (m, rad) now."""
-        ch = self._fox.get(topic)
-        if ch is None:
-            return
+        payload = self.view_pose_bytes(topic, t, eta)
+        if payload is not None:
+            self._pb[topic](payload, ns(t), None)
+
+    def view_pose_bytes(self, topic: str, t: float, eta) -> bytes | None:
+        """``view_pose``'s message (None: no such viewer topic, or eta not 6 finite values)."""
+        if topic not in self._pb:
+            return None
         try:
             e = np.asarray(eta, float).tolist()
         except (TypeError, ValueError):
-            return
+            return None
         if len(e) != 6 or not math.isfinite(sum(e)):
-            return
-        e = np.array(e)
-        ch.log(view.pose_in_frame(view.timestamp(t), view.pose(e[:3], quat_from_euler(e[3:]))),
-               log_time=ns(t))
+            return None
+        return view.pose_in_frame(view.timestamp(t), view.pose_euler(e))
+
+    def view_logger(self, topic: str):
+        """The raw ``log(payload, log_time_ns, None)`` of a viewer topic (None: not written)."""
+        return self._pb.get(topic)
 
     # ------------------------------------------------------------------ flushing, closing
     def _flush_loop(self, period: float, age: float) -> None:
@@ -546,14 +563,29 @@ class Recorder:
 class AutopilotSink:
     """The autopilot's per-tick log row (``autopilot.core.row_keys``) into a Recorder."""
 
-    def __init__(self, rec: Recorder) -> None:
+    def __init__(self, rec: Recorder, deferred: bool = False) -> None:
         self.rec = rec
+        self.deferred = deferred
+        self._held: list[tuple[tuple, tuple]] = []
         self._idx: dict[tuple, tuple] = {}
 
     def append(self, **row: Any) -> None:
         self.append_row(tuple(row), tuple(row.values()))
 
     def append_row(self, keys: tuple[str, ...], values: tuple) -> None:
+        if self.deferred:
+            self._held.append((keys, values))
+        else:
+            self._write(keys, values)
+
+    def write(self) -> None:
+        """Write the rows held (deferred mode), in their order; ``close`` of the process
+        calls it too."""
+        held, self._held = self._held, []
+        for keys, values in held:
+            self._write(keys, values)
+
+    def _write(self, keys: tuple[str, ...], values: tuple) -> None:
         ix = self._idx.get(keys)
         if ix is None:
             pos = {k: i for i, k in enumerate(keys)}

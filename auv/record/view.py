@@ -1,6 +1,6 @@
 """The Foxglove well-known messages of the viewer topics (``auv.record.topics``): frames, poses,
-the vehicle's scene (hull as a capsule, thrust arrows), its location from the NED origin, the
-mission as GeoJSON, log lines.
+the vehicle's scene (hull as a capsule, thrust arrows), its location from the NED origin (as
+protobuf bytes, ``auv.record.pb``), the mission as GeoJSON and log lines (SDK objects: rare).
 
 Frames: Foxglove's ``world`` is z-up; ``ned`` is ``world`` rotated pi about x (x north,
 y east... seen from above with z down), so a NED position and a body -> NED quaternion go
@@ -12,98 +12,135 @@ import json
 import math
 
 import numpy as np
-from foxglove.messages import (ArrowPrimitive, Color, CylinderPrimitive, FrameTransform,
-                               FrameTransforms, GeoJson, LocationFix, Log, LogLevel, Pose,
-                               PoseInFrame, Quaternion, SceneEntity, SceneUpdate,
-                               SpherePrimitive, Timestamp, Vector3)
+from foxglove.messages import (FrameTransforms, GeoJson, LocationFix, Log, LogLevel,
+                               PoseInFrame, SceneUpdate, Timestamp)
 
 from auv.vehicle.geo import ned_to_geodetic
 from auv.vehicle.mission import Origin
 
+from . import pb
 from .topics import FRAME_BODY, FRAME_NED, FRAME_WORLD
 
-_NED_IN_WORLD = Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)         # pi about x
-_ZERO = Vector3(x=0.0, y=0.0, z=0.0)
-_IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-_CYL_ALONG_X = Quaternion(x=0.0, y=math.sqrt(0.5), z=0.0, w=math.sqrt(0.5))   # z -> x
-_HULL = Color(r=0.95, g=0.75, b=0.1, a=1.0)
-_PUSH = Color(r=0.1, g=0.6, b=1.0, a=0.9)
-_PULL = Color(r=1.0, g=0.3, b=0.2, a=0.9)
+_NED_IN_WORLD = pb.quaternion(1.0, 0.0, 0.0, 0.0)            # pi about x
+_ZERO = pb.vector3(0.0, 0.0, 0.0)
+_IDENTITY = pb.quaternion(0.0, 0.0, 0.0, 1.0)
+_CYL_ALONG_X = pb.quaternion(0.0, math.sqrt(0.5), 0.0, math.sqrt(0.5))   # z -> x
+_HULL = pb.color(0.95, 0.75, 0.1, 1.0)
+_PUSH = pb.color(0.1, 0.6, 1.0, 0.9)
+_PULL = pb.color(1.0, 0.3, 0.2, 0.9)
 _LEVELS = {"DEBUG": LogLevel.Debug, "INFO": LogLevel.Info, "WARNING": LogLevel.Warning,
            "ERROR": LogLevel.Error, "FATAL": LogLevel.Fatal}
 
+# the schemas of the viewer topics written as protobuf bytes (``auv.record.pb``)
+SCHEMAS = {"/tf": FrameTransforms.get_schema(), "/viz/pose": PoseInFrame.get_schema(),
+           "/viz/estimate": PoseInFrame.get_schema(), "/viz/reference": PoseInFrame.get_schema(),
+           "/viz/scene": SceneUpdate.get_schema(), "/viz/fix": LocationFix.get_schema()}
 
-def timestamp(t: float) -> Timestamp:
-    t = max(t, 0.0)
-    sec = int(t)
-    return Timestamp(sec=sec, nsec=min(int((t - sec) * 1e9 + 0.5), 999_999_999))
+
+def timestamp(t: float) -> bytes:
+    """A Timestamp (s, ns) of a time in s, never negative."""
+    return pb.timestamp(t)
 
 
-def pose(position, quaternion) -> tuple[Vector3, Quaternion]:
+def pose(position, quaternion) -> tuple[bytes, bytes]:
     """(translation, rotation) of a pose in ned: NED position (m), body -> NED quaternion
-    scalar first (w, x, y, z)."""
+    scalar first (w, x, y, z); a Vector3 and a Quaternion."""
     x, y, z = np.asarray(position, float).tolist()
     w, qx, qy, qz = np.asarray(quaternion, float).tolist()
-    return Vector3(x=x, y=y, z=z), Quaternion(x=qx, y=qy, z=qz, w=w)
+    return pb.vector3(x, y, z), pb.quaternion(qx, qy, qz, w)
 
 
-def pose_in_frame(stamp: Timestamp, p: tuple[Vector3, Quaternion]) -> PoseInFrame:
-    return PoseInFrame(timestamp=stamp, frame_id=FRAME_NED, pose=Pose(position=p[0], orientation=p[1]))
+def pose_euler(eta: list[float]) -> tuple[bytes, bytes]:
+    """``pose`` of a pose eta = (x, y, z, phi, theta, psi) as floats: the quaternion of the
+    ZYX Euler angles (``auv.vehicle.kinematics.quat_from_euler``) on floats."""
+    cf, sf = math.cos(0.5 * eta[3]), math.sin(0.5 * eta[3])
+    ct, st = math.cos(0.5 * eta[4]), math.sin(0.5 * eta[4])
+    cp, sp = math.cos(0.5 * eta[5]), math.sin(0.5 * eta[5])
+    return (pb.vector3(eta[0], eta[1], eta[2]),
+            pb.quaternion(sf * ct * cp - cf * st * sp, cf * st * cp + sf * ct * sp,
+                          cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp))
 
 
-def transforms(stamp: Timestamp, body: tuple[Vector3, Quaternion]) -> FrameTransforms:
-    """world -> ned (fixed) and ned -> base_link (the vehicle's pose)."""
-    return FrameTransforms(transforms=[
-        FrameTransform(timestamp=stamp, parent_frame_id=FRAME_WORLD, child_frame_id=FRAME_NED,
-                       translation=_ZERO, rotation=_NED_IN_WORLD),
-        FrameTransform(timestamp=stamp, parent_frame_id=FRAME_NED, child_frame_id=FRAME_BODY,
-                       translation=body[0], rotation=body[1])])
+def poses_euler(eta: np.ndarray) -> list[tuple[bytes, bytes]]:
+    """``pose_euler`` of each row of eta (n, 6), the trigonometry vectorised (numpy's sin and
+    cos may differ from ``math``'s in the last bit)."""
+    E = np.asarray(eta, float).reshape(-1, 6)
+    c, s = np.cos(0.5 * E[:, 3:]), np.sin(0.5 * E[:, 3:])
+    cf, ct, cp = c.T
+    sf, st, sp = s.T
+    Q = np.stack((sf * ct * cp - cf * st * sp, cf * st * cp + sf * ct * sp,
+                  cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp), axis=1)
+    v3, q4 = pb.vector3, pb.quaternion
+    return [(v3(*p), q4(*q)) for p, q in zip(E[:, :3].tolist(), Q.tolist())]
 
 
-def _arrow_rotation(d: np.ndarray) -> Quaternion:
-    """The rotation taking +x onto the unit vector d (shortest arc)."""
+def pose_in_frame(stamp: bytes, p: tuple[bytes, bytes]) -> bytes:
+    """A PoseInFrame in ned."""
+    return pb.pose_in_frame(stamp, FRAME_NED, pb.pose(*p))
+
+
+_WORLD_NED = pb.string(2, FRAME_WORLD) + pb.string(3, FRAME_NED) + pb.sub(4, _ZERO) + \
+    pb.sub(5, _NED_IN_WORLD)
+_NED_BODY = pb.string(2, FRAME_NED) + pb.string(3, FRAME_BODY)
+
+
+def transforms(stamp: bytes, body: tuple[bytes, bytes]) -> bytes:
+    """FrameTransforms: world -> ned (fixed) and ned -> base_link (the vehicle's pose);
+    ``pb.frame_transforms`` of two ``pb.frame_transform``, the fixed parts encoded once."""
+    sub = pb.sub
+    st = sub(1, stamp)
+    return (sub(1, st + _WORLD_NED)
+            + sub(1, st + _NED_BODY + sub(4, body[0]) + sub(5, body[1])))
+
+
+def _arrow_rotation(d: np.ndarray) -> bytes:
+    """The rotation taking +x onto the unit vector d (shortest arc), a Quaternion."""
     w, y, z = 1.0 + d[0], -d[2], d[1]
     n = math.sqrt(w * w + y * y + z * z)
     if n < 1e-9:                                   # d = -x: half a turn about z
-        return Quaternion(x=0.0, y=0.0, z=1.0, w=0.0)
-    return Quaternion(x=0.0, y=y / n, z=z / n, w=w / n)
+        return pb.quaternion(0.0, 0.0, 1.0, 0.0)
+    return pb.quaternion(0.0, float(y / n), float(z / n), float(w / n))
 
 
 class Scene:
     """The vehicle in base_link: the hull as a capsule (a cylinder and two end spheres along
-    body x, built once) and one arrow per thruster along its thrust (reversed for reverse
-    thrust, blue forward, red reverse), 1 m long at f_max."""
+    body x, encoded once) and one arrow per thruster along its thrust (reversed for reverse
+    thrust, blue forward, red reverse), 1 m long at f_max; ``update`` gives a SceneUpdate."""
 
     def __init__(self, veh) -> None:
         L, d = veh.length, veh.diameter
         body = max(L - d, 1e-3)
-        self.cylinders = [CylinderPrimitive(pose=Pose(position=_ZERO, orientation=_CYL_ALONG_X),
-                                            size=Vector3(x=d, y=d, z=body), bottom_scale=1.0,
-                                            top_scale=1.0, color=_HULL)]
-        self.spheres = [SpherePrimitive(pose=Pose(position=Vector3(x=s * body / 2, y=0.0, z=0.0),
-                                                  orientation=_IDENTITY),
-                                        size=Vector3(x=d, y=d, z=d), color=_HULL)
-                        for s in (1.0, -1.0)]
+        self.cylinders = [pb.cylinder(pb.pose(_ZERO, _CYL_ALONG_X), pb.vector3(d, d, body),
+                                      1.0, 1.0, _HULL)]
+        self.spheres = [pb.sphere(pb.pose(pb.vector3(s * body / 2, 0.0, 0.0), _IDENTITY),
+                                  pb.vector3(d, d, d), _HULL) for s in (1.0, -1.0)]
         self.f_max = float(veh.f_max)
         self.poses = []                 # per thruster: (pose pushing, pose pulling)
         for r, dirn in zip(np.asarray(veh.thruster_positions, float),
                            np.asarray(veh.thruster_directions, float)):
-            at = Vector3(x=float(r[0]), y=float(r[1]), z=float(r[2]))
-            self.poses.append((Pose(position=at, orientation=_arrow_rotation(dirn)),
-                               Pose(position=at, orientation=_arrow_rotation(-dirn))))
+            at = pb.vector3(float(r[0]), float(r[1]), float(r[2]))
+            self.poses.append((pb.pose(at, _arrow_rotation(dirn)),
+                               pb.pose(at, _arrow_rotation(-dirn))))
+        # the constant parts of an arrow (``pb.arrow``) and of the entity, encoded once
+        self._arrow_parts = [((pb.sub(1, push), pb.double(3, 0.02), pb.double(5, 0.05) + pb.sub(6, _PUSH)),
+                              (pb.sub(1, pull), pb.double(3, 0.02), pb.double(5, 0.05) + pb.sub(6, _PULL)))
+                             for push, pull in self.poses]
+        self._head = pb.string(2, FRAME_BODY) + pb.string(3, "vehicle") + pb.boolean(5, True)
+        self._tail = (b"".join(pb.sub(9, s) for s in self.spheres)
+                      + b"".join(pb.sub(10, c) for c in self.cylinders))
 
-    def update(self, stamp: Timestamp, thrust) -> SceneUpdate:
+    def update(self, stamp: bytes, thrust) -> bytes:
+        """The SceneUpdate (``pb.scene_update`` of ``pb.scene_entity``, its constant parts
+        encoded once)."""
         arrows = []
-        for (push, pull), fi in zip(self.poses, np.asarray(thrust, float).reshape(-1).tolist()):
+        dbl, sub = pb.double, pb.sub
+        for parts, fi in zip(self._arrow_parts, np.asarray(thrust, float).reshape(-1).tolist()):
             if not abs(fi) > 1e-6:          # also NaN
                 continue
             n = abs(fi) / self.f_max
-            arrows.append(ArrowPrimitive(pose=push if fi > 0 else pull, shaft_length=0.8 * n,
-                                         shaft_diameter=0.02, head_length=0.2 * n,
-                                         head_diameter=0.05, color=_PUSH if fi > 0 else _PULL))
-        return SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=FRAME_BODY, id="vehicle",
-                                                 frame_locked=True, cylinders=self.cylinders,
-                                                 spheres=self.spheres, arrows=arrows)])
+            pose_, shaft_d, rest = parts[0] if fi > 0 else parts[1]
+            arrows.append(sub(7, pose_ + dbl(2, 0.8 * n) + shaft_d + dbl(4, 0.2 * n) + rest))
+        return sub(2, sub(1, stamp) + self._head + b"".join(arrows) + self._tail)
 
 
 class Geodetic:
@@ -140,10 +177,10 @@ class Geodetic:
                 self.origin.alt - d)
 
 
-def location_fix(stamp: Timestamp, geo: Geodetic, position) -> LocationFix:
+def location_fix(stamp: bytes, geo: Geodetic, position) -> bytes:
+    """A LocationFix of a NED position."""
     lat, lon, alt = geo(position)
-    return LocationFix(timestamp=stamp, frame_id=FRAME_BODY, latitude=lat, longitude=lon,
-                       altitude=alt)
+    return pb.location_fix(stamp, FRAME_BODY, lat, lon, alt)
 
 
 def mission_geojson(ned: np.ndarray, origin: Origin | None) -> GeoJson:
@@ -160,5 +197,8 @@ def mission_geojson(ned: np.ndarray, origin: Origin | None) -> GeoJson:
 
 
 def log_message(t: float, message: str, level: str, name: str) -> Log:
-    return Log(timestamp=timestamp(t), level=_LEVELS.get(level, LogLevel.Info), message=message,
+    t = max(t, 0.0)
+    sec = int(t)
+    stamp = Timestamp(sec=sec, nsec=min(int((t - sec) * 1e9 + 0.5), 999_999_999))
+    return Log(timestamp=stamp, level=_LEVELS.get(level, LogLevel.Info), message=message,
                name=name, file="", line=0)
