@@ -155,6 +155,7 @@ def main() -> None:
         run_closed_loop(sc, duration=2.0)                       # numba caches, first calls
         in_loop(sc, 2.0, tmp / "warm.mcap", comp)
         best: dict[str, tuple[float, float]] = {}
+        shares: list[float] = []                 # per repeat: after-run CPU / that run's CPU
 
         def keep(name, w, c):
             w0, c0 = best.get(name, (np.inf, np.inf))
@@ -164,9 +165,11 @@ def main() -> None:
             res, w, c = timed(lambda: run_closed_loop(sc, duration=d))
             keep("off", w, c)
             ticks = len(res.log["t"])
+            c_run = c
             _, w, c = timed(lambda: record_closed_loop(
                 recorder_for(sc, tmp / "after.mcap", "bench", compression=comp), res))
             keep("after", w, c)
+            shares.append(c / c_run)
             _, w, c = timed(lambda: record_closed_loop(
                 recorder_for(sc, tmp / "noview.mcap", "bench", compression=comp, view_rate=0), res))
             keep("after, no viewer topics", w, c)
@@ -209,6 +212,12 @@ def main() -> None:
           f"{a['us_per_tick']:5.1f} us wall / {a['cpu_us_per_tick']:5.1f} us CPU per tick "
           f"= {100 * a['share_cpu']:4.1f} % of a tick (CPU), {a['mcap_bytes'] / 1e6:.1f} MB; "
           f"without the viewer topics {1e6 * c_nv / ticks:5.1f} us CPU = {100 * c_nv / c_off:4.1f} %")
+    med = sorted(shares)[len(shares) // 2]
+    fig["after_run"]["share_cpu_pairs"] = shares
+    fig["after_run"]["share_cpu_median"] = med
+    print(f"  MCAP after the run, each run against the run it logs (the share least moved by a "
+          f"shared machine's drift): median {100 * med:4.1f} % of a tick (each: "
+          + ", ".join(f"{100 * x:.1f}" for x in shares) + ")")
     b = fig["in_loop"]
     print(f"  MCAP in the loop:    factor {d / w_on:6.1f} x realtime (CPU {d / c_on:6.1f}), logging "
           f"{b['us_per_tick']:5.1f} us wall / {b['cpu_us_per_tick']:5.1f} us CPU per tick "
