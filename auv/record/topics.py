@@ -14,8 +14,9 @@ Encodings, chosen by measured cost per message on the 2-core machine (``benchmar
   natively; the Plot panel takes ``/truth.position[2]``. A few us per message, against
   ~47 us for a JSON dict.
 - ``json``: events and rare messages (schema encoding ``jsonschema``, an object).
-- ``protobuf``: the Foxglove well-known messages of the viewer topics (``foxglove.*``),
-  written through the SDK's own channels, at ``VIEW_RATE`` (not every tick).
+- ``protobuf``: the Foxglove well-known messages of the viewer topics (``foxglove.*``), with
+  the SDK's schemas, packed by ``auv.record.pb`` (the SDK's own bytes, tested), at
+  ``VIEW_RATE`` (not every tick); ``/log`` and ``/viz/mission`` through the SDK's channels.
 
 ``writer`` says who writes the topic: ``plant`` (the plant process, or the batch run for it),
 ``autopilot`` (the autopilot process, or the batch run for it), ``ground`` (the station on
