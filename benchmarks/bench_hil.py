@@ -63,6 +63,8 @@ def main() -> None:
                     help="lockstep over zenoh with and without the MCAP logs, N alternated pairs "
                          "(the cost per pair and the median are printed; default 1)")
     ap.add_argument("--no-can", action="store_true", help="lockstep: skip the CAN run")
+    ap.add_argument("--rt-mcap-compare", action="store_true",
+                    help="realtime: add the 400 Hz run with --no-mcap (npz chunks instead)")
     ap.add_argument("--compare-with", type=Path, default=None, metavar="DIR",
                     help="a checkout of older code: its 400 Hz realtime run is added as 'before'")
     args = ap.parse_args()
@@ -75,7 +77,8 @@ def main() -> None:
     if not args.rt_only:
         lockstep(con, over, args.duration, tmp, args.mcap_pairs, not args.no_can)
     if not args.lockstep_only:
-        realtime(con, args.rt_duration, args.load, tmp, args.compare_with, args.rt_priority)
+        realtime(con, args.rt_duration, args.load, tmp, args.compare_with, args.rt_priority,
+                 args.rt_mcap_compare)
     con.print(f"(runs kept in {tmp})")
 
 
@@ -154,11 +157,12 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 
 
 
 def realtime(con: Console, rt_duration: float, load: int, tmp: Path,
-             compare_with: Path | None = None, rt_priority: int = 20) -> None:
+             compare_with: Path | None = None, rt_priority: int = 20,
+             mcap_compare: bool = False) -> None:
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL)
             for _ in range(load)]
     try:
-        _realtime(con, rt_duration, load, tmp, compare_with, rt_priority)
+        _realtime(con, rt_duration, load, tmp, compare_with, rt_priority, mcap_compare)
     finally:
         for p in busy:
             p.kill()
@@ -166,7 +170,7 @@ def realtime(con: Console, rt_duration: float, load: int, tmp: Path,
 
 
 def _rt_run(rate: float, rt_duration: float, out: Path, extra: list[str],
-            root: Path | None = None) -> dict | None:
+            root: Path | None = None, extra_plant: list[str] | None = None) -> dict | None:
     """One realtime run (zenoh); ``root``: run that checkout's code instead (the "before")."""
     o = {**FUSED, "duration": rt_duration, "reference": {"t_ramp": rt_duration / 4},
          "t_metrics_end": None, "controller": {"rate": rate}}
@@ -174,7 +178,7 @@ def _rt_run(rate: float, rt_duration: float, out: Path, extra: list[str],
         o["plant"] = {"dt": 0.0025}                        # a whole number of plant steps per tick
     if root is None:
         rcs = launch(SC, out, "zenoh", "realtime", o, timeout=rt_duration * 3 + 120,
-                     echo=lambda *_: None, extra_autopilot=extra)
+                     echo=lambda *_: None, extra_autopilot=extra, extra_plant=extra_plant or [])
     else:                                                  # its own launcher, its own children
         code = ("import sys, json; sys.path.insert(0, sys.argv[1]); from pathlib import Path; "
                 "from hil.launcher import launch; "
@@ -193,7 +197,7 @@ def _rt_run(rate: float, rt_duration: float, out: Path, extra: list[str],
 
 
 def _realtime(con: Console, rt_duration: float, load: int, tmp: Path,
-              compare_with: Path | None, rt_priority: int) -> None:
+              compare_with: Path | None, rt_priority: int, mcap_compare: bool = False) -> None:
     """The loop at 50, 200 and 400 Hz with normal scheduling, 400 Hz at SCHED_FIFO
     (``--rt-priority``), and with ``compare_with`` 400 Hz on that checkout's code; then the
     stall breakdown of each run (auv/hil/stalls.py) and the autopilot process's CPU use."""
@@ -204,13 +208,15 @@ def _realtime(con: Console, rt_duration: float, load: int, tmp: Path,
               "sensor->command p50 / p99 / max [ms]", "autopilot CPU [%]"):
         rt.add_column(c, justify="right")
     runs = [(f"{r:g} Hz", r, [], None) for r in (50.0, 200.0, 400.0)]
+    if mcap_compare:                       # the same 400 Hz run without the MCAP logs
+        runs.append(("400 Hz, --no-mcap", 400.0, ["--no-mcap"], None))
     runs.append((f"400 Hz, FIFO {rt_priority}", 400.0, ["--rt-priority", str(rt_priority)], None))
     if compare_with is not None:
         runs.insert(2, ("400 Hz, before", 400.0, [], compare_with))
     done = []
     for name, rate, extra, root in runs:
         res = _rt_run(rate, rt_duration, tmp / f"rt_{name.replace(' ', '').replace(',', '_')}",
-                      extra, root)
+                      extra, root, [x for x in extra if x == "--no-mcap"])
         if res is None:
             rt.add_row(name, "failed", "", "", "", "", "", "", "")
             continue

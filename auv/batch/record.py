@@ -25,6 +25,11 @@ from auv.record.topics import SENSOR_MEASUREMENT, sensor_topic
 VIEWER = ("/tf", "/viz/pose", "/viz/scene", "/viz/fix", "/viz/estimate", "/viz/reference")
 
 
+def _call(fn, _lt, _sink) -> None:
+    """The 'logger' of the event stream: its payloads are calls."""
+    fn()
+
+
 def _view_poses(rec: Recorder, topic: str, t: list[float], rows: list[int], eta) -> tuple:
     """The stream of a pose viewer topic at the view rows (rows whose eta is not finite
     are left out, as ``Recorder.view_pose`` leaves them)."""
@@ -112,23 +117,23 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
         streams.append(("/command", tcl, rec.pack_rows(
             "/command", t=tc, tau_cmd=log["tau_cmd"], u_cmd=log["u_cmd"], tau_obs=log["tau_obs"],
             h_s=log["H_s"], theta_hat=np.zeros((m, 0)) if th is None else th)))
-    # one time order over every stream; equal times in the order of the streams above
+    # one time order over every stream; equal times in the order of the streams above: the
+    # loggers and payloads gathered into that order by one object-array index each, so the
+    # loop that logs them does nothing else (an event's payload is its call)
     times = np.concatenate([np.asarray(ts, float) for _, ts, _ in streams])
     rank = np.concatenate([np.full(len(ts), i) for i, (_, ts, _) in enumerate(streams)])
     order = np.lexsort((rank, times))
-    starts = np.cumsum([0] + [len(ts) for _, ts, _ in streams])
-    which = rank[order]
     log_time = np.where(times > 0, np.floor(times * 1e9 + 0.5), 0).astype(np.int64)[order]
-    logs = [None if topic == "event" else
-            rec.view_logger(topic) if topic in VIEWER else rec.raw_logger(topic)
-            for topic, _, _ in streams]
-    items = [it for _, _, it in streams]
-    for i, k, lt in zip(which.tolist(), (order - starts[which]).tolist(), log_time.tolist()):
-        raw = logs[i]
-        if raw is None:
-            items[i][k]()
-        else:
-            raw(items[i][k], lt, None)
+    loggers = [_call if topic == "event" else
+               rec.view_logger(topic) if topic in VIEWER else rec.raw_logger(topic)
+               for topic, _, _ in streams]
+    n_msg = len(times)
+    by_stream = np.empty(len(loggers), dtype=object)
+    by_stream[:] = loggers
+    fn = by_stream[rank[order]]
+    pl = np.fromiter((p for _, _, items in streams for p in items), dtype=object, count=n_msg)[order]
+    for f, p, lt in zip(fn.tolist(), pl.tolist(), log_time.tolist()):
+        f(p, lt, None)
     for topic, ts, _ in streams:
         if topic != "event" and topic not in VIEWER:
             rec.counted(topic, len(ts))
