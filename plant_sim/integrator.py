@@ -252,10 +252,14 @@ def _deriv(x, u, b, V_c, P, w, dx):
 
 
 @njit(cache=True)
-def _plant_step(x, u, b, V_c, noise, row, gm, P, h, deriv_only):
-    """One plant step of length h; returns the output row
-    [x_new | euler(x_new) | tau | b_new | status | load power] (``deriv_only``: the row
-    holds x_dot instead of x_new and nothing else is computed; see ``plant_deriv``).
+def _plant_step(x0, u, b0, V_c, noise, row, gm, P, h, deriv_only, nsteps):
+    """``nsteps`` plant steps of length h from (x0, b0) with u held; returns one output row
+    per step, (nsteps, nx + 17): [x_new | euler(x_new) | tau | b_new | status | load power]
+    (``deriv_only``: one row holding x_dot instead of x_new and nothing else computed; see
+    ``plant_deriv``). It stops after a row whose status is not OK (the rows so far), and a
+    bad command gives one row with its status. Step k uses the unit normals ``noise[row + k]``
+    (the caller keeps row + nsteps within the block); each step is the single step's
+    arithmetic, so n steps in one call are n calls bit for bit.
 
     RK4 (classical, quaternion renormalised after the step; without a lag the thrust state is
     the saturated command) of x_dot: eq 2.2 and the quaternion kinematics, eq 2.15
@@ -268,101 +272,115 @@ def _plant_step(x, u, b, V_c, noise, row, gm, P, h, deriv_only):
     b_new = phi b + sd n, clamped as np.clip does (``GaussMarkov.step``); an inactive bias is
     copied. Then the battery's load at the end of the step (``Battery.step``'s sum).
     Status 1: the command is not finite (nothing was computed); 2: the new state is not finite."""
-    nx = x.shape[0]
+    nx = x0.shape[0]
     n = nx - 13
-    nb = b.shape[0]
-    y = np.empty(nx + 17)
+    nb = b0.shape[0]
+    Y = np.empty((nsteps, nx + 17))
     o_e, o_t, o_b = nx, nx + 3, nx + 9
     for i in range(u.shape[0]):
         if not u[i] - u[i] == 0.0:                         # NaN or inf
-            y[o_b + nb] = STATUS_BAD_COMMAND
-            return y
+            Y[0, o_b + nb] = STATUS_BAD_COMMAND
+            return Y[:1]
     ks = np.empty(5 * nx)                                  # k1 .. k4, then the stage state
     xs = np.empty(nx)
     kd = np.empty(nx)
     w = np.empty(_F + n)
+    x = np.empty(nx)                                       # the state and bias a step starts at
+    b = np.empty(nb)
     for i in range(nx):
-        xs[i] = x[i]
-        kd[i] = 0.0                                        # (the thrust rows stay 0 without a lag)
-    for stage in range(1 if deriv_only else 4):               # k1 .. k4 at x, x + h/2 k1, x + h/2 k2, x + h k3
-        _deriv(xs, u, b, V_c, P, w, kd)
-        c = 0.5 * h if stage < 2 else h
+        x[i] = x0[i]
+    for i in range(nb):
+        b[i] = b0[i]
+    for k in range(nsteps):
+        y = Y[k]
         for i in range(nx):
-            ks[stage * nx + i] = kd[i]
-            xs[i] = x[i] + c * kd[i]
-    if deriv_only:
+            xs[i] = x[i]
+            kd[i] = 0.0                                        # (the thrust rows stay 0 without a lag)
+        for stage in range(1 if deriv_only else 4):               # k1 .. k4 at x, x + h/2 k1, x + h/2 k2, x + h k3
+            _deriv(xs, u, b, V_c, P, w, kd)
+            c = 0.5 * h if stage < 2 else h
+            for i in range(nx):
+                ks[stage * nx + i] = kd[i]
+                xs[i] = x[i] + c * kd[i]
+        if deriv_only:
+            for i in range(nx):
+                y[i] = kd[i]
+            return Y[:1]
+        c6 = h / 6.0
         for i in range(nx):
-            y[i] = kd[i]
-        return y
-    c6 = h / 6.0
-    for i in range(nx):
-        y[i] = x[i] + c6 * (ks[i] + 2.0 * ks[nx + i] + 2.0 * ks[2 * nx + i] + ks[3 * nx + i])
-    s = 0.0
-    for i in range(3, 7):
-        s += y[i] * y[i]
-    nq = math.sqrt(s)
-    for i in range(3, 7):
-        y[i] /= nq
-    thr = P[148] == 0.0
-    f_min, f_max = P[149], P[150]
-    if thr and P[151] <= 0.0:                              # ideal thrusters: state = saturated command
-        for j in range(n):
-            v = u[j] if u[j] >= f_min else f_min
-            y[13 + j] = v if v <= f_max else f_max
-    status = STATUS_OK
-    for i in range(nx):
-        if not y[i] - y[i] == 0.0:
-            status = STATUS_DIVERGED
-    q0, q1, q2, q3 = y[3], y[4], y[5], y[6]                # quat_to_euler
-    y[o_e] = math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))
-    sth = 2 * (q0 * q2 - q1 * q3)
-    sth = sth if sth < 1.0 else 1.0                        # max(-1.0, min(1.0, s))
-    y[o_e + 1] = math.asin(sth if sth > -1.0 else -1.0)
-    y[o_e + 2] = math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))
-    if not thr:                                            # applied_tau
-        for i in range(6):
-            y[o_t + i] = u[i]
-    else:
-        lag = P[151] > 0.0
-        for i in range(6):
-            acc = 0.0
+            y[i] = x[i] + c6 * (ks[i] + 2.0 * ks[nx + i] + 2.0 * ks[2 * nx + i] + ks[3 * nx + i])
+        s = 0.0
+        for i in range(3, 7):
+            s += y[i] * y[i]
+        nq = math.sqrt(s)
+        for i in range(3, 7):
+            y[i] /= nq
+        thr = P[148] == 0.0
+        f_min, f_max = P[149], P[150]
+        if thr and P[151] <= 0.0:                              # ideal thrusters: state = saturated command
             for j in range(n):
-                if lag:
-                    fj = y[13 + j]
-                else:
-                    v = u[j] if u[j] >= f_min else f_min
-                    fj = v if v <= f_max else f_max
-                acc += P[_HDR + i * n + j] * fj
-            y[o_t + i] = acc
-    if gm[0] != 0.0:                                       # GaussMarkov.step (eq 2.16)
+                v = u[j] if u[j] >= f_min else f_min
+                y[13 + j] = v if v <= f_max else f_max
+        status = STATUS_OK
+        for i in range(nx):
+            if not y[i] - y[i] == 0.0:
+                status = STATUS_DIVERGED
+        q0, q1, q2, q3 = y[3], y[4], y[5], y[6]                # quat_to_euler
+        y[o_e] = math.atan2(2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))
+        sth = 2 * (q0 * q2 - q1 * q3)
+        sth = sth if sth < 1.0 else 1.0                        # max(-1.0, min(1.0, s))
+        y[o_e + 1] = math.asin(sth if sth > -1.0 else -1.0)
+        y[o_e + 2] = math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))
+        if not thr:                                            # applied_tau
+            for i in range(6):
+                y[o_t + i] = u[i]
+        else:
+            lag = P[151] > 0.0
+            for i in range(6):
+                acc = 0.0
+                for j in range(n):
+                    if lag:
+                        fj = y[13 + j]
+                    else:
+                        v = u[j] if u[j] >= f_min else f_min
+                        fj = v if v <= f_max else f_max
+                    acc += P[_HDR + i * n + j] * fj
+                y[o_t + i] = acc
+        if gm[0] != 0.0:                                       # GaussMarkov.step (eq 2.16)
+            for i in range(nb):
+                v = gm[2 + i] * b[i] + gm[2 + nb + i] * noise[row + k, i]
+                if gm[1] != 0.0 and v == v:                    # np.clip(v, -b_max, b_max); NaN stays
+                    v = v if v > gm[2 + 2 * nb + i] else gm[2 + 2 * nb + i]
+                    v = v if v < gm[2 + 3 * nb + i] else gm[2 + 3 * nb + i]
+                y[o_b + i] = v
+        else:
+            for i in range(nb):
+                y[o_b + i] = b[i]
+        y[o_b + nb] = status
+        ob = _HDR + 6 * n                                      # Battery.step: the load at the step's end
+        pw = 0.0
+        if thr and P[ob] != 0.0:
+            pw = P[ob + 1]
+            for j in range(n):
+                T = y[13 + j]
+                if T != 0.0:
+                    r = T * P[ob + 2] if T > 0.0 else -T * P[ob + 3]
+                    pw += P[ob + 4 + j] * r * math.sqrt(r)
+        y[o_b + nb + 1] = pw
+        if y[o_b + nb] != STATUS_OK:                       # diverged: the rows up to this one
+            return Y[:k + 1]
+        for i in range(nx):                                # the next step starts here
+            x[i] = y[i]
         for i in range(nb):
-            v = gm[2 + i] * b[i] + gm[2 + nb + i] * noise[row, i]
-            if gm[1] != 0.0 and v == v:                    # np.clip(v, -b_max, b_max); NaN stays
-                v = v if v > gm[2 + 2 * nb + i] else gm[2 + 2 * nb + i]
-                v = v if v < gm[2 + 3 * nb + i] else gm[2 + 3 * nb + i]
-            y[o_b + i] = v
-    else:
-        for i in range(nb):
-            y[o_b + i] = b[i]
-    y[o_b + nb] = status
-    ob = _HDR + 6 * n                                      # Battery.step: the load at the step's end
-    pw = 0.0
-    if thr and P[ob] != 0.0:
-        pw = P[ob + 1]
-        for j in range(n):
-            T = y[13 + j]
-            if T != 0.0:
-                r = T * P[ob + 2] if T > 0.0 else -T * P[ob + 3]
-                pw += P[ob + 4 + j] * r * math.sqrt(r)
-    y[o_b + nb + 1] = pw
-    return y
+            b[i] = y[o_b + i]
+    return Y
 
 
 def plant_step(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray, noise: np.ndarray,
                row: int, gm: np.ndarray, P: np.ndarray, h: float) -> np.ndarray:
     """One plant step of length h (see _plant_step): the output row
     [x_new | euler(x_new) | tau | b_new | status | load power]; the Plant calls the kernel."""
-    return _plant_step(x, u, b, V_c, noise, row, gm, P, h, False)
+    return _plant_step(x, u, b, V_c, noise, row, gm, P, h, False, 1)[0]
 
 
 def plant_deriv(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray,
@@ -370,7 +388,7 @@ def plant_deriv(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray,
     """x_dot of the plant state at x with u, b and V_c held (the kernel's first RK4 stage)."""
     x = np.ascontiguousarray(x, dtype=float)
     y = _plant_step(x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(b, dtype=float),
-                    np.ascontiguousarray(V_c, dtype=float), _NO_NOISE, 0, _NO_GM, P, 0.0, True)
+                    np.ascontiguousarray(V_c, dtype=float), _NO_NOISE, 0, _NO_GM, P, 0.0, True, 1)[0]
     if y[x.shape[0] + 15] == STATUS_BAD_COMMAND:
         raise ValueError("command contains NaN or inf")
     return y[:x.shape[0]].copy()
@@ -387,7 +405,7 @@ def rk4_step(x: np.ndarray, h: float, u: np.ndarray, b: np.ndarray, V_c: np.ndar
     ValueError."""
     y = _plant_step(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
                     np.ascontiguousarray(b, dtype=float), np.ascontiguousarray(V_c, dtype=float),
-                    _NO_NOISE, 0, _NO_GM, P, float(h), False)
+                    _NO_NOISE, 0, _NO_GM, P, float(h), False, 1)[0]
     if y[x.shape[0] + 15] == STATUS_BAD_COMMAND:
         raise ValueError("command contains NaN or inf")
     return y[:x.shape[0]].copy()

@@ -118,6 +118,16 @@ class Plant:
 
     def step(self, u: np.ndarray) -> None:
         """Advance one step of dt with command u held (read the truth from ``state``)."""
+        self.advance(u, 1)
+
+    def advance(self, u: np.ndarray, n: int) -> np.ndarray:
+        """Advance up to n steps of dt with command u held, in one compiled call, bit for bit
+        n calls of ``step``; returns their output rows (m, ...) [x | euler | tau | b | status |
+        load], m <= n: fewer when the current's block of unit normals ends first (the next
+        call draws the next block, as ``step`` would at that step) or when a step after the
+        first diverged (the rows before it are applied; the next call raises there). The
+        first step's bad command (ValueError) or divergence (PlantDiverged) raises, nothing
+        applied. ``steps_until`` says how many steps reach a given time."""
         if type(u) is not np.ndarray or u.dtype != np.float64 or not u.flags.c_contiguous:
             u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (self.n_u,):
@@ -133,29 +143,66 @@ class Plant:
         else:
             coefs = gm.kernel_coefficients(self.dt)
             noise, k = gm.take_noise()
+            n = min(n, len(noise) - k)
         bat = self.battery
         if bat is not self._P_battery:                 # a battery swapped in: repack its load
             self._P = pack_params(self.model, self.ideal, bat)
             self._P_battery = bat
         x = self._x
-        y = _plant_step(x, u, gm.b, cur.velocity_ned, noise, k, coefs, self._P, self.dt, False)
+        Y = _plant_step(x, u, gm.b, cur.velocity_ned, noise, k, coefs, self._P, self.dt, False, n)
         nx = x.size
         nb = gm.b.size
-        status = y[nx + 9 + nb]
+        m = Y.shape[0]
+        status = Y[m - 1, nx + 9 + nb]
         if status != STATUS_OK:
             if status == STATUS_BAD_COMMAND:
                 raise ValueError("command contains NaN or inf")
-            raise PlantDiverged(f"plant state became non-finite at t = {self.t + self.dt:.3f} s "
-                                f"(command {u})")
+            if m == 1:
+                raise PlantDiverged(f"plant state became non-finite at t = {self.t + self.dt:.3f} s "
+                                    f"(command {u})")
+            Y = Y[:m - 1]                              # the steps before it; the next call raises
+            m -= 1
+        y = Y[m - 1]
         self._x = y[:nx]
         self._y = y
         self._u = u                 # as applied (masked); plant_step rejected a non-finite u
         if bat is not None:
-            bat.step_power(float(y[nx + 10 + nb]), self.dt)   # the thrust applied (module doc)
+            dt = self.dt
+            for P in Y[:, nx + 10 + nb].tolist():
+                bat.step_power(P, dt)                  # the thrust applied (module doc)
         if not cur._idle:
-            gm.commit(y[nx + 9:nx + 9 + nb])
-        self._k += 1
+            for j in range(m):
+                gm.commit(Y[j, nx + 9:nx + 9 + nb])
+        self._k += m
         self.t = self._t0 + self._k * self.dt     # no accumulated round-off
+        return Y
+
+    def states(self, Y: np.ndarray) -> list[PlantState]:
+        """The truth after each of the last steps, from their rows (``advance``'s Y): what
+        ``state`` said after each."""
+        nx = self._x.size
+        nb = self.current.b.size
+        out = []
+        for t, y in zip(self.times(Y.shape[0]).tolist(), Y.copy()):
+            out.append(PlantState(t, y[0:3], y[3:7], y[nx:nx + 3], y[7:13], y[13:nx],
+                                  y[nx + 3:nx + 9], y[nx + 9:nx + 9 + nb]))
+        return out
+
+    def times(self, m: int) -> np.ndarray:
+        """The plant times after each of the last m steps (as ``t`` was after each)."""
+        return self._t0 + np.arange(self._k - m + 1, self._k + 1) * self.dt
+
+    def steps_until(self, t_next: float, tol: float = 1e-9) -> int:
+        """Steps from now until the first plant time t_k with t_k + tol >= t_next (at least
+        1; a large number when t_next is inf)."""
+        if not t_next < math.inf:
+            return 1 << 30
+        j = max(1, int(math.ceil((t_next - tol - self.t) / self.dt)) - 1)
+        while self._t0 + (self._k + j) * self.dt + tol < t_next:
+            j += 1
+        while j > 1 and self._t0 + (self._k + j - 1) * self.dt + tol >= t_next:
+            j -= 1
+        return j
 
     @property
     def state(self) -> PlantState:

@@ -44,7 +44,7 @@ from sensors.config import build_sensors
 from auv.vehicle.messages import ThrusterCommand
 
 from .build import build_plant                  # scenario -> Plant (same as the batch run)
-from .events import EventError, EventSchedule
+from .events import TOL as EVENT_TOL, EventError, EventSchedule
 from .plant import Plant, PlantDiverged
 from .simulate import SensorSuite, control_steps
 
@@ -285,19 +285,30 @@ class PlantProcess:
                 self.lockstep_wait.add(self._cmd_arrival - t_sent)
                 self._take_command(cmd, time.monotonic())
                 u = self.u.copy()                     # held for the whole control period
-                for _ in range(min(self.every, self.n_steps - step)):
-                    p = self.plant
-                    p.step(self.u)
-                    step += 1
+                p = self.plant
+                left = min(self.every, self.n_steps - step)
+                while left:
+                    # the steps up to the next sensor sample, event or published truth in one
+                    # call (Plant.advance): before that step they would have nothing to do
+                    te = self.pa.truth_every
+                    w = min(left, te - step % te, p.steps_until(self.suite.next_event),
+                            p.steps_until(self.events.next_time, EVENT_TOL))
+                    Y = p.advance(self.u, w)
+                    m = Y.shape[0]
+                    step += m
+                    left -= m
                     if rows is not None:
-                        rows.append((p.t, p.x.copy(), u, p.current.b.copy(), self.cmd_t))
+                        nx, nb = p.x.size, p.current.b.size
+                        for tj, y in zip(p.times(m).tolist(), Y):
+                            rows.append((tj, y[:nx].copy(), u, y[nx + 9:nx + 9 + nb].copy(),
+                                         self.cmd_t))
                     else:
-                        states.append((p.state, u))
+                        states.extend((st, u) for st in p.states(Y))
                     self._apply_events()
                     for smp in self.suite.poll(p):
                         samples.append(smp)
                         self.published[smp.kind] += 1
-                    if step % self.pa.truth_every == 0:
+                    if step % te == 0:
                         truths.append(p.state)
                 k += 1
             self._publish.batch([*samples, self._tick(k, final=True)])

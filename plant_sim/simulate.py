@@ -14,7 +14,7 @@ from auv.scenario.timing import control_steps  # noqa: F401  (re-exported: calle
 from sensors.base import PeriodicSensor
 from auv.vehicle.messages import PlantState, SensorSample
 
-from .events import EventSchedule, as_schedule
+from .events import TOL as EVENT_TOL, EventSchedule, as_schedule
 from .plant import Plant, PlantDiverged
 
 Command = Union[np.ndarray, Callable[[float, PlantState], np.ndarray]]
@@ -91,15 +91,29 @@ def simulate(plant: Plant, duration: float, command: Command,
     wall0 = time.perf_counter()
     diverged_at = None
     last = n
-    for k in range(n):
+    nx, nb = plant.x.size, plant.current.b.size
+    k = 0
+    while k < n:
         if const is None and k % every == 0:
             u = np.asarray(command(plant.t, plant.state), dtype=float)
+        # the steps up to the next command, sensor sample or plant event, in one call: the
+        # sensors are polled and the events applied after each step, and before that step
+        # they would have had nothing to do
+        w = min(n - k, (every - k % every) if const is None else n - k,
+                plant.steps_until(suite.next_event))
+        if events is not None:
+            w = min(w, plant.steps_until(events.next_time, EVENT_TOL))
         try:
-            plant.step(u)
+            Y = plant.advance(u, w)
         except PlantDiverged:
             diverged_at, last = plant.t, k
             break
-        T[k + 1], X[k + 1], U[k + 1], Bs[k + 1] = plant.t, plant.x, u, plant.current.b
+        m = Y.shape[0]
+        T[k + 1:k + m + 1] = plant.times(m)
+        X[k + 1:k + m + 1] = Y[:, :nx]
+        U[k + 1:k + m + 1] = u
+        Bs[k + 1:k + m + 1] = Y[:, nx + 9:nx + 9 + nb]
+        k += m
         if events is not None:
             events.apply(plant.t, plant, sensors)
         new = suite.poll(plant)
@@ -108,7 +122,8 @@ def simulate(plant: Plant, duration: float, command: Command,
                 samples[smp.kind].append(smp)
             if on_samples is not None:
                 on_samples(new)
-        if progress is not None and (k % report_every == 0 or k == n - 1):
+        if progress is not None and ((k - 1) // report_every != (k - 1 - m) // report_every
+                                     or k == n):
             progress(plant.t)
     wall = time.perf_counter() - wall0
     T, X, U, Bs = T[:last + 1], X[:last + 1], U[:last + 1], Bs[:last + 1]
@@ -139,6 +154,11 @@ class SensorSuite:
     def __init__(self, sensors: dict[str, PeriodicSensor]) -> None:
         self.sensors = sensors
         self._next = min((s.next_event for s in sensors.values()), default=np.inf)
+
+    @property
+    def next_event(self) -> float:
+        """s, the earliest time a poll may have something to do."""
+        return self._next
 
     def poll(self, plant: Plant) -> list[SensorSample]:
         if plant.t + 1e-9 < self._next:
