@@ -48,11 +48,17 @@ STAGES: list[tuple[str, re.Pattern]] = [(name, re.compile(p)) for name, p in [
 
 
 WAITING = "native thread"     # a library's thread parked in native code (zenoh's callback thread)
+PARKED = "wait"               # a Python thread waiting (Condition/Event.wait, the inbox's wait)
+
+
+_PARKED = re.compile(r"^(Condition\.wait|Event\.wait|Inbox\.drain_stamped|_flush_loop) ")
 
 
 def stage_of(stack: list[str]) -> str:
     if stack and stack[-1].startswith("Thread.run "):
         return WAITING
+    if stack and _PARKED.match(stack[-1]):     # a Python thread parked in a wait (the MCAP
+        return PARKED                          # flusher's timer, the loop waiting for a message)
     joined = ";".join(stack)
     if "numba/core/compiler" in joined or "numba/core/typed_passes" in joined:
         return "JIT compile (cold cache)"
@@ -110,6 +116,7 @@ def main() -> None:
     for kind in ("autopilot", "plant", "launcher"):
         c = counts.get(kind, Counter())
         waiting = c.pop(WAITING, 0)
+        parked = c.pop(PARKED, 0)
         total = sum(c.values())
         if not total:
             continue
@@ -119,7 +126,8 @@ def main() -> None:
             scale, unit = 1.0 / args.rate, "s"
         else:
             t = Table(title=f"{kind} process: {per_tick:.0f} us busy per tick ({total} samples; "
-                            f"{waiting} more in a {WAITING} left out)")
+                            f"{waiting} more in a {WAITING} and {parked} in a Python-level "
+                            f"{PARKED} left out)")
             scale, unit = per_tick / total, "us / tick"
         for col in ("stage", unit, "share"):
             t.add_column(col, justify="right")
