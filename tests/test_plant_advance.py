@@ -126,3 +126,26 @@ def test_the_states_of_the_rows_are_what_state_said():
         assert st.t == want.t
         for f in ("position", "quaternion", "euler", "nu", "thrust", "tau", "b"):
             assert np.array_equal(getattr(st, f), getattr(want, f)), f
+
+
+def test_a_step_diverging_inside_the_window_ends_it_there():
+    """A surge of 1e10 m/s: the first step stays finite, the second does not. The call applies
+    the first and stops; the next call raises as the second single step does."""
+    a, b = _pair()
+    u = np.ones(a.n_u)
+    a.advance(u, 2)
+    b.step(u)
+    b.step(u)
+    x = a.x.copy()
+    x[7] = 1e10
+    a.x, b.x = x, x.copy()
+    Y = a.advance(u, 6)
+    assert Y.shape[0] == 1                            # (found by a scan; the second step overflows)
+    b.step(u)
+    _same(a, b)
+    with pytest.raises(PlantDiverged) as ea:
+        a.advance(u, 5)
+    with pytest.raises(PlantDiverged) as eb:
+        b.step(u)
+    assert str(ea.value) == str(eb.value)
+    _same(a, b)
