@@ -262,11 +262,12 @@ def _stall_table(con: Console, done: list[tuple[str, dict]]) -> None:
               *(f"{a['stalls']['numba_compiler_lock']['n']} / {a['stalls']['numba_compiler_lock']['max_ms']:.2f}"
                 for _, a in have))
     t.add_row("ticks that imported a module", *(str(a["stalls"]["runtime_import_ticks"]) for _, a in have))
-    t.add_row("log flush on the loop, max [ms]",
-              *(f"{a['log']['loop_flush_max_ms']:.2f}" if a.get("log") else "" for _, a in have))
-    t.add_row("chunk write, max [ms] (writer thread)",
-              *(f"{a['log']['write_max_ms']:.1f}" + ("" if a["log"]["writer_thread"] else " (loop)")
-                if a.get("log") else "" for _, a in have))
+    npz = [(a.get("log") or {}) for _, a in have]      # the npz chunks (--no-mcap) only
+    t.add_row("npz log flush on the loop, max (ms)",
+              *(f"{g['loop_flush_max_ms']:.2f}" if "loop_flush_max_ms" in g else "(MCAP)" for g in npz))
+    t.add_row("npz chunk write, max (ms) (writer thread)",
+              *(f"{g['write_max_ms']:.1f}" + ("" if g.get("writer_thread") else " (loop)")
+                if "write_max_ms" in g else "(MCAP)" for g in npz))
     con.print(t)
 
 
