@@ -27,7 +27,10 @@ from auv.vehicle.mission import Origin
 ROOT = Path(__file__).resolve().parents[1]
 FIELD = ROOT / "configs" / "scenarios" / "field.yaml"
 ORIGIN = Origin(41.185, -8.705, 0.0)
-T_LOW, T_CRITICAL = 30.0, 50.0          # s of simulation time: the two drains
+T_LOW, T_CRITICAL = 60.0, 80.0          # s of simulation time: the two drains (late enough
+                                        # that the station has armed and set AUTO before the
+                                        # first: 36 s of it passed before AUTO under two busy
+                                        # loops, when the drains were at 30 and 50 s)
 
 MISSION = f"""
 name: battery_drain
@@ -64,6 +67,12 @@ def run(tmp_path_factory):
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
         g = Gcs(port)
         g.wait_heartbeat(lambda m: True, timeout=60.0, what="from the vehicle")
+        # the streams run on the wall clock, and lockstep runs the dive in a few seconds of it:
+        # the receiver's report, the depth and the sensor health at 10 Hz, so that several of
+        # each fall in the dive however fast the machine steps (at 1 Hz one did, in CI)
+        for mid in (mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                    mav.MAVLINK_MSG_ID_SYS_STATUS):
+            assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 100_000) == mav.MAV_RESULT_ACCEPTED
         assert g.upload([item(150.0, 0.0, 6.0)]) == mav.MAV_MISSION_ACCEPTED
         arm_when_ready(g, timeout=60.0)
         assert g.command(SET_MODE, CUSTOM, 3) == mav.MAV_RESULT_ACCEPTED          # AUTO
@@ -137,8 +146,8 @@ def test_low_warns_and_the_mission_goes_on_then_critical_surfaces(run):
 def test_the_receiver_has_no_fix_under_water_and_one_at_the_surface(run):
     gps = run["gps"]
     dived = [f for t, f, d in gps if d > 1.0]
-    # the streams run on the wall clock: the faster lockstep runs, the fewer 1 Hz reports fall
-    # in the dive (7 at 2x the old speed), so a few suffice to show there is no fix
+    # the streams run on the wall clock (10 Hz here, see the fixture): a few reports in the
+    # dive suffice to show there is no fix
     assert len(dived) >= 3 and set(dived) <= {mav.GPS_FIX_TYPE_NO_FIX}
     # under water the receiver is not in use (not an error for QGC's health view)
     assert not any(on for t, on, d in run["gps_enabled"] if d > 1.0)
