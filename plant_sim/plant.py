@@ -182,11 +182,8 @@ class Plant:
         ``state`` said after each."""
         nx = self._x.size
         nb = self.current.b.size
-        out = []
-        for t, y in zip(self.times(Y.shape[0]).tolist(), Y.copy()):
-            out.append(PlantState(t, y[0:3], y[3:7], y[nx:nx + 3], y[7:13], y[13:nx],
-                                  y[nx + 3:nx + 9], y[nx + 9:nx + 9 + nb]))
-        return out
+        return [_truth(t, y, nx, y[nx + 9:nx + 9 + nb])
+                for t, y in zip(self.times(Y.shape[0]).tolist(), Y.copy())]
 
     def times(self, m: int) -> np.ndarray:
         """The plant times after each of the last m steps (as ``t`` was after each)."""
@@ -210,8 +207,12 @@ class Plant:
         y = self._y.copy()
         nx = self._x.size
         b = self.current.b
-        return PlantState(self.t, y[0:3], y[3:7], y[nx:nx + 3], y[7:13], y[13:nx], y[nx + 3:nx + 9],
-                          y[nx + 9:nx + 9 + b.size] if b.base is self._y else b.copy())
+        return _truth(self.t, y, nx, y[nx + 9:nx + 9 + b.size] if b.base is self._y else b.copy())
+
+
+def _truth(t: float, y: np.ndarray, nx: int, b: np.ndarray) -> PlantState:
+    """The PlantState of an output row y (owned by the caller) and the bias b."""
+    return PlantState(t, y[0:3], y[3:7], y[nx:nx + 3], y[7:13], y[13:nx], y[nx + 3:nx + 9], b)
 
 
 def _quat_from_euler(phi: float, theta: float, psi: float) -> list[float]:

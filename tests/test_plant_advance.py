@@ -34,6 +34,20 @@ def _same(a, b) -> None:
         assert np.array_equal(getattr(sa, f), getattr(sb, f)), f
 
 
+def _twins_at_surge(surge: float):
+    """Two plants two steps in (one by ``advance``, one by ``step``), then set to a surge
+    velocity; and the command they held."""
+    a, b = _pair()
+    u = np.ones(a.n_u)
+    a.advance(u, 2)
+    b.step(u)
+    b.step(u)
+    x = a.x.copy()
+    x[7] = surge
+    a.x, b.x = x, x.copy()
+    return a, b, u
+
+
 def test_n_steps_in_one_call_are_n_steps():
     a, b = _pair()
     rng = np.random.default_rng(7)
@@ -87,14 +101,7 @@ def test_a_bad_command_applies_nothing():
 
 def test_a_diverging_step_raises_where_step_would():
     """A state made non-finite mid-run: the call that meets it raises, with what step says."""
-    a, b = _pair()
-    u = np.ones(a.n_u)
-    a.advance(u, 2)
-    b.step(u)
-    b.step(u)
-    x = a.x.copy()
-    x[7] = np.inf                                     # surge velocity: the next step diverges
-    a.x, b.x = x, x.copy()
+    a, b, u = _twins_at_surge(np.inf)                 # the next step diverges
     with pytest.raises(PlantDiverged) as ea:
         a.advance(u, 4)
     with pytest.raises(PlantDiverged) as eb:
@@ -131,14 +138,7 @@ def test_the_states_of_the_rows_are_what_state_said():
 def test_a_step_diverging_inside_the_window_ends_it_there():
     """A surge of 1e10 m/s: the first step stays finite, the second does not. The call applies
     the first and stops; the next call raises as the second single step does."""
-    a, b = _pair()
-    u = np.ones(a.n_u)
-    a.advance(u, 2)
-    b.step(u)
-    b.step(u)
-    x = a.x.copy()
-    x[7] = 1e10
-    a.x, b.x = x, x.copy()
+    a, b, u = _twins_at_surge(1e10)
     Y = a.advance(u, 6)
     assert Y.shape[0] == 1                            # (found by a scan; the second step overflows)
     b.step(u)

@@ -22,9 +22,6 @@ from auv.record.recorder import Recorder, measurement_bytes, view_indices
 from auv.record.topics import SENSOR_MEASUREMENT, sensor_topic
 
 
-VIEWER = ("/tf", "/viz/pose", "/viz/scene", "/viz/fix", "/viz/estimate", "/viz/reference")
-
-
 def _call(fn, _lt, _sink) -> None:
     """The 'logger' of the event stream: its payloads are calls."""
     fn()
@@ -125,7 +122,7 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
     order = np.lexsort((rank, times))
     log_time = np.where(times > 0, np.floor(times * 1e9 + 0.5), 0).astype(np.int64)[order]
     loggers = [_call if topic == "event" else
-               rec.view_logger(topic) if topic in VIEWER else rec.raw_logger(topic)
+               rec.view_logger(topic) if topic in view.SCHEMAS else rec.raw_logger(topic)
                for topic, _, _ in streams]
     n_msg = len(times)
     by_stream = np.empty(len(loggers), dtype=object)
@@ -135,7 +132,7 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
     for f, p, lt in zip(fn.tolist(), pl.tolist(), log_time.tolist()):
         f(p, lt, None)
     for topic, ts, _ in streams:
-        if topic != "event" and topic not in VIEWER:
+        if topic != "event" and topic not in view.SCHEMAS:
             rec.counted(topic, len(ts))
     t_end = float(T[-1])
     if sim.diverged_at is not None:

@@ -31,7 +31,8 @@ Cost (``benchmarks/bench_live.py``): the view is published every ``every`` contr
 (``rate_hz``: 10 Hz of simulation time by default, ``--foxglove-rate``); within a publish the
 scene goes at 5 Hz, the Map's fixes at 2 Hz, the tracks at 1 Hz; only the topics a client
 subscribes to are built, and nothing but the tracks while nobody is subscribed. The poses and
-transforms are packed as protobuf by hand (``pb_*``) with the SDK's own schemas. The truth
+transforms and the scene are the recorder's hand-packed protobuf (``auv.record.pb`` via
+``auv.record.view``) on raw channels with the SDK's own schemas. The truth
 comes from the plant's ``truth`` topic (zenoh only: truth is never put on CAN), at the
 plant's ``--truth-every`` (10 Hz by default). Latitude / longitude come from a quadratic
 fitted once to ``auv.vehicle.geo`` (pymap3d), ``GeoMap``: a call of the exact map costs ~2 ms.
@@ -46,7 +47,6 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import sys
 import time
 from collections import deque
@@ -59,8 +59,10 @@ from auv.loopback import is_loopback_host
 from auv.vehicle.geo import ned_to_geodetic
 from auv.vehicle.mission import Origin
 
+from . import pb, view
 from .recorder import VehicleGeometry
-from .topics import FRAME_BODY, FRAME_NED, FRAME_WORLD, TOPICS, VIEW_RATE
+from .view import quat_of_euler
+from .topics import FRAME_NED, TOPICS, VIEW_RATE
 
 DEFAULT_PORT = 8765
 TRACK_SEGMENT = 50            # points per track line entity (a new entity after that)
@@ -155,78 +157,22 @@ class GeoMap:
                 self.lon0 + b[0] + b[1] * n + b[2] * e + b[3] * nn + b[4] * ne + b[5] * ee)
 
 
-def quat_of_euler(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
-    """Body -> NED unit quaternion (w, x, y, z) of the ZYX Euler angles, on floats (as
-    ``auv.vehicle.kinematics.quat_from_euler``, without the array)."""
-    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
-    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
-    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
-    return (cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
-            cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)
+def _raw_channel(topic: str, context):
+    """A raw protobuf channel with the SDK's schema of a viewer topic (``view.SCHEMAS``):
+    the recorder's hand-packed bytes (``auv.record.pb``) are logged on it."""
+    from foxglove import Channel
+    return Channel(topic, schema=view.SCHEMAS[topic], message_encoding="protobuf",
+                   context=context)
 
 
-# ---- protobuf by hand: foxglove.PoseInFrame and foxglove.FrameTransforms -------------------
-# (field numbers of the SDK's own FileDescriptorSet, which the channels advertise; a message
-# is a few struct packs instead of a tree of SDK objects: ~5 us against ~25 us)
-_VEC3 = struct.Struct("<BdBdBd")          # Vector3: x=1, y=2, z=3 (doubles)
-_QUAT = struct.Struct("<BdBdBdBd")        # Quaternion: x=1, y=2, z=3, w=4
+def pose_in_frame(ns: int, p, q) -> bytes:
+    """foxglove.PoseInFrame in ned at ns of a NED position and a scalar-first quaternion."""
+    return view.pose_in_frame(pb.timestamp_ns(ns), view.pose(p, q))
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b, n = n & 0x7F, n >> 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
-
-
-def _len_field(tag: int, payload: bytes) -> bytes:
-    return bytes((tag,)) + _varint(len(payload)) + payload
-
-
-def pb_timestamp(ns: int) -> bytes:
-    """google.protobuf.Timestamp: seconds=1, nanos=2."""
-    sec, nsec = divmod(ns, 1_000_000_000)
-    return b"\x08" + _varint(sec) + b"\x10" + _varint(nsec)
-
-
-def pb_vec3(p) -> bytes:
-    return _VEC3.pack(0x09, p[0], 0x11, p[1], 0x19, p[2])
-
-
-def pb_quat(q) -> bytes:
-    """A Foxglove quaternion of a scalar-first (w, x, y, z) one."""
-    return _QUAT.pack(0x09, q[1], 0x11, q[2], 0x19, q[3], 0x21, q[0])
-
-
-def pb_pose_in_frame(ns: int, frame_id: bytes, p, q) -> bytes:
-    """foxglove.PoseInFrame: timestamp=1, frame_id=2, pose=3 (position=1, orientation=2)."""
-    pose = b"\x0a\x1b" + pb_vec3(p) + b"\x12\x24" + pb_quat(q)
-    return _len_field(0x0A, pb_timestamp(ns)) + _len_field(0x12, frame_id) + _len_field(0x1A, pose)
-
-
-def pb_frame_transforms(ns: int, frames: list[tuple[bytes, bytes, tuple, tuple]]) -> bytes:
-    """foxglove.FrameTransforms (transforms=1) of FrameTransform: timestamp=1,
-    parent_frame_id=2, child_frame_id=3, translation=4, rotation=5."""
-    ts = _len_field(0x0A, pb_timestamp(ns))
-    return b"".join(_len_field(0x0A, ts + _len_field(0x12, parent) + _len_field(0x1A, child)
-                               + b"\x22\x1b" + pb_vec3(p) + b"\x2a\x24" + pb_quat(q))
-                    for parent, child, p, q in frames)
-
-
-def _protobuf_channel(topic: str, well_known, context):
-    """A raw protobuf channel with the schema of the SDK's well-known channel class."""
-    from foxglove import Channel, Context
-    schema = well_known("/schema", context=Context()).schema()
-    return Channel(topic, schema=schema, message_encoding="protobuf", context=context)
-
-
-_WORLD, _NED, _BODY = FRAME_WORLD.encode(), FRAME_NED.encode(), FRAME_BODY.encode()
-_NED_IN_WORLD = (0.0, 1.0, 0.0, 0.0)       # (w, x, y, z): pi about x
-_ORIGIN = (0.0, 0.0, 0.0)
+def frame_transforms(ns: int, p, q) -> bytes:
+    """foxglove.FrameTransforms at ns: world -> ned and ned -> base_link at (p, q)."""
+    return view.transforms(pb.timestamp_ns(ns), view.pose(p, q))
 
 
 def _ns(t: float) -> int:
@@ -241,11 +187,6 @@ class Build:
         from foxglove import messages as fm
         self.fm = fm
         self.vehicle = vehicle
-        c = fm.Color
-        self.hull_colour = c(r=0.95, g=0.75, b=0.1, a=1.0)
-        self.push, self.pull = c(r=0.1, g=0.6, b=1.0, a=0.9), c(r=1.0, g=0.3, b=0.2, a=0.9)
-        self.cyl_along_x = fm.Quaternion(x=0.0, y=math.sqrt(0.5), z=0.0, w=math.sqrt(0.5))
-        self.identity = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         self.levels = {"DEBUG": fm.LogLevel.Debug, "INFO": fm.LogLevel.Info,
                        "WARNING": fm.LogLevel.Warning, "ERROR": fm.LogLevel.Error}
 
@@ -258,54 +199,6 @@ class Build:
         return fm.Pose(position=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
                        orientation=fm.Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]),
                                                  w=float(q[0])))
-
-    def _static_scene(self) -> None:
-        """The parts of the scene that do not change (made once): the capsule, and each
-        thruster's position and its two arrow orientations (the shortest arc from +x onto
-        +-its direction)."""
-        fm, veh = self.fm, self.vehicle
-        L, d = veh.length, veh.diameter
-        body = max(L - d, 1e-3)
-        self.hull = fm.CylinderPrimitive(pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
-                                                      orientation=self.cyl_along_x),
-                                         size=fm.Vector3(x=d, y=d, z=body), bottom_scale=1.0,
-                                         top_scale=1.0, color=self.hull_colour)
-        self.caps = [fm.SpherePrimitive(pose=fm.Pose(position=fm.Vector3(x=s * body / 2, y=0.0, z=0.0),
-                                                     orientation=self.identity),
-                                        size=fm.Vector3(x=d, y=d, z=d), color=self.hull_colour)
-                     for s in (1.0, -1.0)]
-        self.thr = []
-        for r, dirn in zip(veh.thruster_positions, veh.thruster_directions):
-            pos = fm.Vector3(x=float(r[0]), y=float(r[1]), z=float(r[2]))
-            rots = []
-            for sign in (1.0, -1.0):
-                dx, dy, dz = (np.asarray(dirn, float) * sign).tolist()
-                w, qy, qz = 1.0 + dx, -dz, dy
-                nq = math.sqrt(w * w + qy * qy + qz * qz)
-                rots.append(fm.Quaternion(x=0.0, y=qy / nq, z=qz / nq, w=w / nq) if nq > 1e-9
-                            else fm.Quaternion(x=0.0, y=0.0, z=1.0, w=0.0))
-            self.thr.append((pos, rots[0], rots[1]))
-
-    def scene(self, stamp, thrust):
-        """The vehicle in base_link: the hull as a capsule (a cylinder and two end spheres
-        along body x) and one arrow per thruster along its force (reversed for reverse
-        thrust; 1 m at f_max)."""
-        fm = self.fm
-        if not hasattr(self, "hull"):
-            self._static_scene()
-        arrows = []
-        f_max = self.vehicle.f_max
-        for (pos, fwd, rev), fi in zip(self.thr, np.asarray(thrust, float).reshape(-1).tolist()):
-            if not abs(fi) >= 1e-6:                        # (NaN too)
-                continue
-            length = abs(fi) / f_max
-            arrows.append(fm.ArrowPrimitive(
-                pose=fm.Pose(position=pos, orientation=fwd if fi > 0 else rev),
-                shaft_length=0.8 * length, shaft_diameter=0.02, head_length=0.2 * length,
-                head_diameter=0.05, color=self.push if fi > 0 else self.pull))
-        return fm.SceneUpdate(entities=[fm.SceneEntity(
-            timestamp=stamp, frame_id=FRAME_BODY, id="vehicle", frame_locked=True,
-            cylinders=[self.hull], spheres=self.caps, arrows=arrows)])
 
     def mission_geojson(self, ned: np.ndarray, geo: "GeoMap"):
         """Waypoints (m NED) as a GeoJSON line and points (lon, lat order)."""
@@ -346,11 +239,12 @@ class LiveView:
         self.every = max(1, int(round(1.0 / (rate_hz * self.period))))
         self.vehicle = vehicle
         c = self.ctx
-        self.ch_tf = _protobuf_channel("/tf", ch.FrameTransformsChannel, c)
-        self.ch_pose = _protobuf_channel("/viz/pose", ch.PoseInFrameChannel, c)
-        self.ch_est = _protobuf_channel("/viz/estimate", ch.PoseInFrameChannel, c)
-        self.ch_ref = _protobuf_channel("/viz/reference", ch.PoseInFrameChannel, c)
-        self.ch_scene = ch.SceneUpdateChannel("/viz/scene", context=c)
+        self.ch_tf = _raw_channel("/tf", c)
+        self.ch_pose = _raw_channel("/viz/pose", c)
+        self.ch_est = _raw_channel("/viz/estimate", c)
+        self.ch_ref = _raw_channel("/viz/reference", c)
+        self.ch_scene = _raw_channel("/viz/scene", c)
+        self.scene = view.Scene(vehicle)
         self.ch_tracks = ch.SceneUpdateChannel("/viz/tracks", context=c)
         self.ch_fix = ch.LocationFixChannel("/viz/fix", context=c)
         self.ch_fix_est = ch.LocationFixChannel("/viz/fix_estimate", context=c)
@@ -465,22 +359,21 @@ class LiveView:
                            "WARNING")
             body = (t, p_hat, q_hat, thrust)
         if body is not None:
-            tb, pb, qb, fb = body
+            tb, p_b, q_b, f_b = body
             nb = _ns(tb)
             if self.ch_tf.has_sinks():
-                self.ch_tf.log(pb_frame_transforms(nb, [(_WORLD, _NED, _ORIGIN, _NED_IN_WORLD),
-                                                        (_NED, _BODY, pb, qb)]), log_time=nb)
+                self.ch_tf.log(frame_transforms(nb, p_b, q_b), log_time=nb)
             if self.ch_pose.has_sinks() and truth is not None:
-                self.ch_pose.log(pb_pose_in_frame(nb, _NED, pb, qb), log_time=nb)
+                self.ch_pose.log(pose_in_frame(nb, p_b, q_b), log_time=nb)
             if self.ch_scene.has_sinks() and self.n_published % SCENE_EVERY == 0:
-                self.ch_scene.log(self.b.scene(self.b.stamp(tb), fb), log_time=nb)
+                self.ch_scene.log(self.scene.update(pb.timestamp_ns(nb), f_b), log_time=nb)
             if truth is not None and self.ch_fix.has_sinks() and self.n_published % FIX_EVERY == 0:
-                self.ch_fix.log(self._fix(self.b.stamp(tb), pb), log_time=nb)
+                self.ch_fix.log(self._fix(self.b.stamp(tb), p_b), log_time=nb)
         if self.ch_est.has_sinks():
-            self.ch_est.log(pb_pose_in_frame(ns, _NED, p_hat, q_hat), log_time=ns)
+            self.ch_est.log(pose_in_frame(ns, p_hat, q_hat), log_time=ns)
         if ref is not None and self.ch_ref.has_sinks():
             r = ref.tolist()
-            self.ch_ref.log(pb_pose_in_frame(ns, _NED, r[:3], quat_of_euler(*r[3:6])), log_time=ns)
+            self.ch_ref.log(pose_in_frame(ns, r[:3], quat_of_euler(*r[3:6])), log_time=ns)
         if self.ch_fix_est.has_sinks() and self.n_published % FIX_EVERY == 0:
             self.ch_fix_est.log(self._fix(self.b.stamp(t), p_hat), log_time=ns)
         self._errors(t, ns, eta, ref, truth)

@@ -1,7 +1,7 @@
 """Protobuf (proto3) wire bytes of the Foxglove well-known messages the viewer topics write at
 view rate (``foxglove.PoseInFrame``, ``FrameTransforms``, ``SceneUpdate``, ``LocationFix``),
 packed with ``struct``: bit for bit what the SDK's own ``Message(...).encode()`` gives
-(``tests/test_mcap.py`` compares them), at a fraction of the cost of building the SDK's
+(``tests/test_viewer_bytes.py`` compares them), at a fraction of the cost of building the SDK's
 objects and logging them through its typed channels (~1 us against ~10 per message, the
 scene ~4 against ~21).
 
@@ -72,6 +72,12 @@ def timestamp(t: float) -> bytes:
     return uint(1, sec) + uint(2, nsec)
 
 
+def timestamp_ns(ns: int) -> bytes:
+    """google.protobuf.Timestamp of a time in integer ns (>= 0)."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return uint(1, sec) + uint(2, nsec)
+
+
 _T1, _T2, _T3, _T4 = (_TAG_D[f] for f in (1, 2, 3, 4))
 _pack = _D.pack
 
@@ -103,24 +109,8 @@ def pose_in_frame(stamp: bytes, frame_id: str, pose_: bytes) -> bytes:
     return sub(1, stamp) + string(2, frame_id) + sub(3, pose_)
 
 
-def frame_transform(stamp: bytes, parent: str, child: str, translation: bytes,
-                    rotation: bytes) -> bytes:
-    return (sub(1, stamp) + string(2, parent) + string(3, child) + sub(4, translation)
-            + sub(5, rotation))
-
-
-def frame_transforms(transforms: list[bytes]) -> bytes:
-    return b"".join(sub(1, tr) for tr in transforms)
-
-
 def color(r: float, g: float, b: float, a: float) -> bytes:
     return double(1, r) + double(2, g) + double(3, b) + double(4, a)
-
-
-def arrow(pose_: bytes, shaft_length: float, shaft_diameter: float, head_length: float,
-          head_diameter: float, color_: bytes) -> bytes:
-    return (sub(1, pose_) + double(2, shaft_length) + double(3, shaft_diameter)
-            + double(4, head_length) + double(5, head_diameter) + sub(6, color_))
 
 
 def cylinder(pose_: bytes, size: bytes, bottom_scale: float, top_scale: float,
@@ -131,19 +121,6 @@ def cylinder(pose_: bytes, size: bytes, bottom_scale: float, top_scale: float,
 
 def sphere(pose_: bytes, size: bytes, color_: bytes) -> bytes:
     return sub(1, pose_) + sub(2, size) + sub(3, color_)
-
-
-def scene_entity(stamp: bytes, frame_id: str, id_: str, frame_locked: bool,
-                 arrows: list[bytes], spheres: list[bytes], cylinders: list[bytes]) -> bytes:
-    """foxglove.SceneEntity with arrows, spheres and cylinders (no lifetime, metadata or
-    other primitives)."""
-    return (sub(1, stamp) + string(2, frame_id) + string(3, id_) + boolean(5, frame_locked)
-            + b"".join(sub(7, a) for a in arrows) + b"".join(sub(9, s) for s in spheres)
-            + b"".join(sub(10, c) for c in cylinders))
-
-
-def scene_update(entities: list[bytes]) -> bytes:
-    return b"".join(sub(2, e) for e in entities)
 
 
 def location_fix(stamp: bytes, frame_id: str, latitude: float, longitude: float,

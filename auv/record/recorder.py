@@ -151,26 +151,22 @@ class Recorder:
             else:
                 continue
             self._ch[name] = ch
-            base = getattr(ch, "base", None)            # skips the Python wrapper's checks
-            self._log[name] = base.log if base is not None else \
-                (lambda b, t, _s, _ch=ch: _ch.log(b, log_time=t))
+            self._log[name] = _raw_log(ch)
         self.view_rate = float(view_rate)
         self._view_dt = 1.0 / view_rate if view_rate > 0 else math.inf
         self._next_view = {"truth": -math.inf, "estimate": -math.inf, "reference": -math.inf}
         self._fox: dict[str, Any] = {}
         self._pb: dict[str, Any] = {}          # viewer topic -> raw log of protobuf bytes
         if view_rate > 0:
-            names = ["/tf", "/viz/pose", "/viz/estimate", "/viz/reference", "/viz/scene"]
             if origin is not None:
-                names.append("/viz/fix")
                 self._fox["/viz/mission"] = GeoJsonChannel("/viz/mission", context=self.context)
-            for topic in names:                # the SDK's schemas, our bytes (auv.record.pb)
-                ch = Channel(topic, schema=view.SCHEMAS[topic], message_encoding="protobuf",
+            for topic, schema in view.SCHEMAS.items():     # the SDK's schemas, our bytes
+                if topic == "/viz/fix" and origin is None:
+                    continue
+                ch = Channel(topic, schema=schema, message_encoding="protobuf",
                              context=self.context)
                 self._fox[topic] = ch
-                base = getattr(ch, "base", None)
-                self._pb[topic] = base.log if base is not None else \
-                    (lambda b, t, _s, _ch=ch: _ch.log(b, log_time=t))
+                self._pb[topic] = _raw_log(ch)
         self._fox["/log"] = LogChannel("/log", context=self.context)
         self._scene = view.Scene(vehicle) if (vehicle is not None and "/viz/scene" in self._fox) else None
         self._geo = view.Geodetic(origin) if "/viz/fix" in self._fox else None
@@ -625,6 +621,13 @@ _MEASURE = {            # the measurement bytes of each kind, in SENSOR_MEASUREM
     "gnss": lambda s: _V(s.position) + _D1.pack(s.sigma),
     "power": lambda s: _F4.pack(s.voltage, s.current, s.consumed_ah, s.remaining),
 }
+
+
+def _raw_log(ch):
+    """A channel's raw ``log(payload, log_time_ns, sink)``, skipping the Python wrapper's
+    checks when the SDK exposes it."""
+    base = getattr(ch, "base", None)
+    return base.log if base is not None else (lambda b, t, _s: ch.log(b, log_time=t))
 
 
 def measurement_bytes(sample) -> bytes:

@@ -50,15 +50,20 @@ def pose(position, quaternion) -> tuple[bytes, bytes]:
     return pb.vector3(x, y, z), pb.quaternion(qx, qy, qz, w)
 
 
+def quat_of_euler(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """Body -> NED unit quaternion (w, x, y, z) of the ZYX Euler angles, on floats (as
+    ``auv.vehicle.kinematics.quat_from_euler``, without the array)."""
+    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (cf * ct * cp + sf * st * sp, sf * ct * cp - cf * st * sp,
+            cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp)
+
+
 def pose_euler(eta: list[float]) -> tuple[bytes, bytes]:
-    """``pose`` of a pose eta = (x, y, z, phi, theta, psi) as floats: the quaternion of the
-    ZYX Euler angles (``auv.vehicle.kinematics.quat_from_euler``) on floats."""
-    cf, sf = math.cos(0.5 * eta[3]), math.sin(0.5 * eta[3])
-    ct, st = math.cos(0.5 * eta[4]), math.sin(0.5 * eta[4])
-    cp, sp = math.cos(0.5 * eta[5]), math.sin(0.5 * eta[5])
-    return (pb.vector3(eta[0], eta[1], eta[2]),
-            pb.quaternion(sf * ct * cp - cf * st * sp, cf * st * cp + sf * ct * sp,
-                          cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp))
+    """``pose`` of a pose eta = (x, y, z, phi, theta, psi) as floats (``quat_of_euler``)."""
+    w, x, y, z = quat_of_euler(eta[3], eta[4], eta[5])
+    return pb.vector3(eta[0], eta[1], eta[2]), pb.quaternion(x, y, z, w)
 
 
 def poses_euler(eta: np.ndarray) -> list[tuple[bytes, bytes]]:
@@ -85,8 +90,9 @@ _NED_BODY = pb.string(2, FRAME_NED) + pb.string(3, FRAME_BODY)
 
 
 def transforms(stamp: bytes, body: tuple[bytes, bytes]) -> bytes:
-    """FrameTransforms: world -> ned (fixed) and ned -> base_link (the vehicle's pose);
-    ``pb.frame_transforms`` of two ``pb.frame_transform``, the fixed parts encoded once."""
+    """FrameTransforms (transforms = 1) of two FrameTransform (timestamp = 1, parent = 2,
+    child = 3, translation = 4, rotation = 5): world -> ned (fixed, encoded once) and
+    ned -> base_link (the vehicle's pose)."""
     sub = pb.sub
     st = sub(1, stamp)
     return (sub(1, st + _WORLD_NED)
@@ -121,7 +127,8 @@ class Scene:
             at = pb.vector3(float(r[0]), float(r[1]), float(r[2]))
             self.poses.append((pb.pose(at, _arrow_rotation(dirn)),
                                pb.pose(at, _arrow_rotation(-dirn))))
-        # the constant parts of an arrow (``pb.arrow``) and of the entity, encoded once
+        # the constant parts of an ArrowPrimitive (pose = 1, shaft length = 2, diameter = 3,
+        # head length = 4, diameter = 5, color = 6) and of the entity, encoded once
         self._arrow_parts = [((pb.sub(1, push), pb.double(3, 0.02), pb.double(5, 0.05) + pb.sub(6, _PUSH)),
                               (pb.sub(1, pull), pb.double(3, 0.02), pb.double(5, 0.05) + pb.sub(6, _PULL)))
                              for push, pull in self.poses]
@@ -130,8 +137,8 @@ class Scene:
                       + b"".join(pb.sub(10, c) for c in self.cylinders))
 
     def update(self, stamp: bytes, thrust) -> bytes:
-        """The SceneUpdate (``pb.scene_update`` of ``pb.scene_entity``, its constant parts
-        encoded once)."""
+        """The SceneUpdate (entities = 2) of one SceneEntity (timestamp = 1, frame_id = 2,
+        id = 3, frame_locked = 5, arrows = 7, spheres = 9, cylinders = 10)."""
         arrows = []
         dbl, sub = pb.double, pb.sub
         for parts, fi in zip(self._arrow_parts, np.asarray(thrust, float).reshape(-1).tolist()):
