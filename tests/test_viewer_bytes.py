@@ -141,7 +141,81 @@ def test_vectorised_poses_equal_the_per_row_ones():
     def doubles(b: bytes) -> list[float]:
         return [float(np.frombuffer(b[i + 1:i + 9], "<f8")[0]) for i in range(0, len(b), 9)]
 
-    for (p, q), e in zip(view.poses_euler(E), E):
+    V = view.euler_pose_values(E)
+    for v, e in zip(V, E):
         p1, q1 = view.pose_euler(e.tolist())
-        assert p == p1
-        assert np.allclose(doubles(q), doubles(q1), rtol=1e-15, atol=1e-16)
+        assert pb.vector3(*v[:3]) == p1
+        assert np.allclose(doubles(pb.quaternion(*v[3:])), doubles(q1), rtol=1e-15, atol=1e-16)
+
+
+# times whose Timestamp takes every byte length: 0 (both fields left out), whole seconds
+# (nsec left out), under 1 s (sec left out), 1, 2 and 5-byte varints, and past 2**31
+ROW_TIMES = np.r_[0.0, -1.0, 1e-9, 1e-7, 0.5, 1.0, 127.0, 128.0, 16384.25, 2.0 ** 31 + 0.5,
+                  np.sort(RNG.uniform(0.0, 3000.0, 150)), np.arange(0.0, 20.0, 0.1)]
+
+
+def test_many_poses_and_transforms_are_the_per_row_bytes():
+    """``pb.pack_rows``: each row's bytes are the per-row encoder's (itself the SDK's), with
+    values left out at 0 and -0.0, NaN, and every Timestamp length."""
+    n = len(ROW_TIMES)
+    V = np.array([values(1)[0] for _ in range(n)])
+    V[7, 2] = math.nan
+    V[9] = 0.0
+    many_pif = view.poses_in_frame(ROW_TIMES, V)
+    many_tf = view.transforms_rows(ROW_TIMES, V)
+    assert len(many_pif) == len(many_tf) == n
+    for t, v, a, b in zip(ROW_TIMES.tolist(), V, many_pif, many_tf):
+        p = (pb.vector3(*v[:3].tolist()), pb.quaternion(*v[3:].tolist()))
+        assert a == view.pose_in_frame(view.timestamp(t), p)
+        assert b == view.transforms(view.timestamp(t), p)
+    P, Q = RNG.normal(size=(5, 3)), RNG.normal(size=(5, 4))
+    assert view.poses_in_frame([1.0] * 5, view.pose_values(P, Q)) == [
+        view.pose_in_frame(view.timestamp(1.0), view.pose(p, q)) for p, q in zip(P, Q)]
+    assert view.poses_in_frame([], np.zeros((0, 7))) == []
+
+
+def test_many_scenes_are_the_per_row_bytes():
+    veh = VehicleGeometry(1.6, 0.22, RNG.normal(size=(4, 3)), np.tile([1.0, 0.0, 0.0], (4, 1)), 12.0)
+    scene = view.Scene(veh)
+    F = RNG.normal(0.0, 6.0, (len(ROW_TIMES), 4))
+    F[RNG.random(F.shape) < 0.25] = 0.0
+    F[3, 1], F[4, 2], F[5] = math.nan, 1e-7, -1e-5         # NaN and tiny: no arrow
+    for t, f, b in zip(ROW_TIMES.tolist(), F, scene.updates(ROW_TIMES, F)):
+        assert b == scene.update(view.timestamp(t), f)
+
+
+def test_many_location_fixes_are_the_per_row_bytes_as_the_reference_moves():
+    """``Geodetic.many`` moves its reference where calling it row by row would (a track of
+    2 km, the reference every 100 m), and gives the same floats."""
+    P = np.cumsum(RNG.normal(0.0, 15.0, (len(ROW_TIMES), 3)), axis=0)
+    P[11] = math.nan                                      # a NaN row moves nothing
+    one, many = view.Geodetic(Origin(41.178, -8.598, 0.0)), view.Geodetic(Origin(41.178, -8.598, 0.0))
+    fixes = view.location_fixes(ROW_TIMES, many, P)
+    for t, p, b in zip(ROW_TIMES.tolist(), P, fixes):
+        assert b == view.location_fix(view.timestamp(t), one, p)
+    assert one._ref == many._ref
+
+
+def test_pack_rows_refuses_an_encoder_that_changes_its_values():
+    with pytest.raises(ValueError, match="one double"):
+        pb.pack_rows(lambda st, v, _: pb.double(1, 2.0 * v[0]) + pb.sub(2, st), [1.0], [[3.0]])
+
+
+def test_view_rows_are_the_per_call_rule():
+    """``view_indices`` (a search per view row) draws at the rows the per-call rule does:
+    each row at or after the next view time, the grid restarted after a gap."""
+    from auv.record.recorder import _next, view_indices
+
+    def per_row(t, rate):
+        dt, nxt, out = 1.0 / rate, -math.inf, []
+        for i, ti in enumerate(t):
+            if ti >= nxt:
+                nxt = _next(nxt, ti, dt)
+                out.append(i)
+        return out
+
+    for k in range(50):
+        t = np.cumsum(RNG.choice([0.0, 0.005, 0.02, 0.1, 0.35], size=400))
+        for rate in (10.0, 3.3, 50.0, 200.0):
+            assert view_indices(t, rate) == per_row(t.tolist(), rate), (k, rate)
+    assert view_indices(np.arange(0.0, 10.0, 0.005), 0.0) == []

@@ -33,10 +33,9 @@ def _view_poses(rec: Recorder, topic: str, t: list[float], rows: list[int], eta)
     if rec.view_logger(topic) is None or not rows:
         return topic, [], []
     E = np.asarray(eta, float)[rows]
-    keep = np.isfinite(E).all(axis=1).tolist()
-    ts = [t[k] for k, ok in zip(rows, keep) if ok]
-    stamp, pif = view.timestamp, view.pose_in_frame
-    return topic, ts, [pif(stamp(tk), p) for tk, p in zip(ts, view.poses_euler(E[keep]))]
+    keep = np.isfinite(E).all(axis=1)
+    ts = np.asarray(t, float)[rows][keep]
+    return topic, ts.tolist(), view.poses_in_frame(ts, view.euler_pose_values(E[keep]))
 
 
 def record_closed_loop(rec: Recorder, cl, events=None) -> None:
@@ -83,14 +82,9 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
         "/truth", t=T, position=sim.position, quaternion=sim.quaternion, euler=sim.euler,
         nu=sim.nu, thrust=sim.thrust, tau=sim.tau, u=sim.u, b=sim.b)))
     vi = view_indices(T, rec.view_rate)
-    views: dict[str, tuple[list[float], list[bytes]]] = {}    # viewer topic -> (times, bytes)
-    for j, tj in zip(vi, T[vi].tolist()):
-        for topic, payload in rec.view_truth_bytes(tj, sim.position[j], sim.quaternion[j],
-                                                   sim.thrust[j]):
-            ts, ps = views.setdefault(topic, ([], []))
-            ts.append(tj)
-            ps.append(payload)
-    streams += [(topic, ts, ps) for topic, (ts, ps) in views.items()]
+    tv = T[vi]
+    streams += [(topic, tv.tolist(), ps) for topic, ps in rec.view_truth_rows(
+        tv, sim.position[vi], sim.quaternion[vi], sim.thrust[vi])]
     tc = log.get("t")
     if tc is not None and len(tc):
         m = len(tc)

@@ -3,7 +3,8 @@ view rate (``foxglove.PoseInFrame``, ``FrameTransforms``, ``SceneUpdate``, ``Loc
 packed with ``struct``: bit for bit what the SDK's own ``Message(...).encode()`` gives
 (``tests/test_viewer_bytes.py`` compares them), at a fraction of the cost of building the SDK's
 objects and logging them through its typed channels (~1 us against ~10 per message, the
-scene ~4 against ~21).
+scene ~4 against ~21). ``pack_rows`` packs many messages of one kind at once (a batch run's
+log): the same bytes, with numpy, a template per message shape.
 
 proto3 as the SDK (prost) writes it: fields in field-number order, a scalar left out when it
 is its default (0, 0.0 or -0.0, "", False), a sub-message always written when present.
@@ -13,6 +14,8 @@ The schemas (field numbers, and the descriptor the channels advertise) are the S
 from __future__ import annotations
 
 import struct
+
+import numpy as np
 
 _D = struct.Struct("<d")
 
@@ -129,3 +132,104 @@ def location_fix(stamp: bytes, frame_id: str, latitude: float, longitude: float,
     order, as the SDK writes it: timestamp and frame_id, numbered 6 and 7, last)."""
     return (double(1, latitude) + double(2, longitude) + double(3, altitude) + sub(6, stamp)
             + string(7, frame_id))
+
+
+# ---------------------------------------------------------------------------- many rows
+
+def stamps(t) -> tuple[np.ndarray, np.ndarray]:
+    """(sec, nsec) int64 arrays of ``timestamp``'s rounding of the times t (s), vectorised
+    (the same float arithmetic, so the same integers)."""
+    t = np.maximum(np.asarray(t, np.float64), 0.0)
+    sec = np.floor(t)
+    nsec = np.minimum(((t - sec) * 1e9 + 0.5).astype(np.int64), 999_999_999)
+    return sec.astype(np.int64), nsec
+
+
+def _timestamp_of(sec: int, nsec: int) -> bytes:
+    return uint(1, int(sec)) + uint(2, int(nsec))
+
+
+def _varint_len(v: np.ndarray) -> np.ndarray:
+    """Bytes of the varint of each 0 <= v < 2**42 (0 for 0: the field is left out)."""
+    return sum((v >= (1 << (7 * i))).astype(np.int64) for i in range(6))
+
+
+def _stamp_bytes(sec: np.ndarray, nsec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 13) uint8 and (n,) lengths: each row's Timestamp bytes (``timestamp``), left
+    aligned: 0x08 and the varint of sec, then 0x10 and the varint of nsec, a field left out
+    at 0 (sec < 2**42: at most 6 varint bytes; nsec < 10**9: at most 5)."""
+    n = len(sec)
+    ls, ln = _varint_len(sec), _varint_len(nsec)
+    S = np.zeros((n, 13), np.uint8)
+    rows = np.arange(n)
+    for tag, v, lv, start in ((0x08, sec, ls, np.zeros(n, np.int64)),
+                              (0x10, nsec, ln, np.where(ls > 0, ls + 1, 0))):
+        there = lv > 0
+        S[rows[there], start[there]] = tag
+        for i in range(6):                                 # byte i of the varint
+            put = lv > i
+            byte = (v[put] >> (7 * i)) & 0x7F | np.where(lv[put] - 1 > i, 0x80, 0)
+            S[rows[put], start[put] + 1 + i] = byte
+    return S, np.where(ls > 0, ls + 1, 0) + np.where(ln > 0, ln + 1, 0)
+
+
+_SENT_A = _D.unpack(b"\x11" * 8)[0]
+_MARK = [_D.unpack(bytes([0x40 + j]) * 8)[0] for j in range(48)]
+
+
+def pack_rows(encode, t, values, variant=None) -> list[bytes]:
+    """Many messages of one kind at once: ``encode(stamp, values, variant)`` -> bytes is the
+    per-message encoder (a Timestamp's bytes, a list of floats it writes unchanged, an int
+    that picks constant parts); row i of the result is ``encode(timestamp(t[i]),
+    values[i].tolist(), variant[i])``, bit for bit, built without calling it per row.
+
+    Rows of one shape (their stamp's byte length, which values are 0.0 and so left out, the
+    variant) are the same bytes but for the stamp and the values: per shape the encoder is
+    called three times with sentinel values to find where they go, then every row of that
+    shape is the template with its stamp and values copied in (a few numpy calls)."""
+    V = np.asarray(values, np.float64)
+    n = len(V)
+    if n == 0:
+        return []
+    V = V.reshape(n, -1)
+    k = V.shape[1]
+    var = np.zeros(n, np.int64) if variant is None else np.asarray(variant, np.int64).reshape(n)
+    if k > 48 or var.min() < 0 or var.max() >= 1 << (52 - k):
+        raise ValueError(f"pack_rows: {k} values and variants up to {var.max()} do not fit a shape key")
+    sec, nsec = stamps(t)
+    S, L = _stamp_bytes(sec, nsec)
+    Z = V == 0.0                                          # 0.0 and -0.0: left out
+    key = L | (Z.astype(np.int64) << np.arange(4, 4 + k)).sum(axis=1) | var << (4 + k)
+    order = np.argsort(key, kind="stable")                # the rows of a shape: one slice
+    key, S, V = key[order], S[order], V[order]
+    cut = np.flatnonzero(np.diff(key)) + 1
+    out = np.empty(n, dtype=object)
+    for a, b in zip(np.r_[0, cut].tolist(), np.r_[cut, n].tolist()):
+        sk = int(key[a])
+        gl, gv = sk & 15, sk >> (4 + k)
+        gz = [bool(sk >> (4 + j) & 1) for j in range(k)]
+        base = [0.0 if z else _SENT_A for z in gz]
+        T1 = np.frombuffer(encode(b"\x33" * gl, base, gv), np.uint8)
+        # the stamp's bytes: those that change with it; the values': those that change when
+        # value j is the double of eight bytes 0x40 + j (which says whose they are)
+        at_stamp = np.flatnonzero(T1 != np.frombuffer(encode(b"\x44" * gl, base, gv), np.uint8))
+        T2 = np.frombuffer(encode(b"\x33" * gl, [0.0 if z else _MARK[j] for j, z in enumerate(gz)],
+                                  gv), np.uint8)
+        d = np.flatnonzero(T1 != T2).reshape(-1, 8)
+        cols = T2[d[:, 0]].astype(np.int64) - 0x40
+        if (sorted(cols.tolist()) != [j for j in range(k) if not gz[j]]
+                or (d != d[:, :1] + np.arange(8)).any() or (T2[d] != T2[d[:, :1]]).any()):
+            raise ValueError("pack_rows: the encoder does not write each value as one double")
+        if (len(at_stamp) % gl if gl else len(at_stamp)) != 0:
+            raise ValueError("pack_rows: the encoder does not write the stamp whole")
+        B = np.tile(T1, (b - a, 1))
+        if gl:                                  # every copy of the stamp (runs of gl bytes)
+            B[:, at_stamp] = np.tile(S[a:b, :gl], len(at_stamp) // gl)
+        if len(cols):
+            B[:, d.reshape(-1)] = np.ascontiguousarray(V[a:b, cols]).view(np.uint8)
+        blob, W = B.tobytes(), B.shape[1]
+        r = int(order[a])                       # the shape's first row, encoded as it is
+        if blob[:W] != encode(_timestamp_of(sec[r], nsec[r]), V[a].tolist(), gv):
+            raise ValueError("pack_rows: the encoder's bytes depend on its values otherwise")
+        out[order[a:b]] = [blob[i:i + W] for i in range(0, (b - a) * W, W)]
+    return out.tolist()

@@ -83,11 +83,12 @@ def view_indices(t, rate: float) -> list[int]:
     viewer topics at, for a view rate (Hz; 0: none)."""
     if not rate > 0:
         return []
-    dt, nxt, out = 1.0 / rate, -math.inf, []
-    for i, ti in enumerate(np.asarray(t, float).tolist()):
-        if ti >= nxt:
-            nxt = _next(nxt, ti, dt)
-            out.append(i)
+    T = np.asarray(t, float)
+    dt, nxt, out, i, n = 1.0 / rate, -math.inf, [], 0, len(T)
+    while i < n:                        # the row at or after each next view time
+        nxt = _next(nxt, float(T[i]), dt)
+        out.append(i)
+        i = max(int(np.searchsorted(T, nxt, "left")), i + 1)
     return out
 
 
@@ -482,6 +483,21 @@ class Recorder:
             out.append(("/viz/scene", self._scene.update(stamp, thrust)))
         if self._geo is not None:
             out.append(("/viz/fix", view.location_fix(stamp, self._geo, position)))
+        return out
+
+    def view_truth_rows(self, t, position, quaternion, thrust) -> list[tuple[str, list[bytes]]]:
+        """``view_truth_bytes`` of many rows at once (times t (n,), positions (n, 3),
+        quaternions (n, 4), thrusts (n, m)): (topic, the messages of its n rows), in
+        ``view_truth``'s topic order, bit for bit."""
+        if "/viz/pose" not in self._pb:
+            return []
+        t = np.asarray(t, float)
+        V = view.pose_values(position, quaternion)
+        out = [("/tf", view.transforms_rows(t, V)), ("/viz/pose", view.poses_in_frame(t, V))]
+        if self._scene is not None:
+            out.append(("/viz/scene", self._scene.updates(t, thrust)))
+        if self._geo is not None:
+            out.append(("/viz/fix", view.location_fixes(t, self._geo, position)))
         return out
 
     def view_pose(self, topic: str, t: float, eta) -> None:

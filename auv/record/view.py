@@ -66,17 +66,45 @@ def pose_euler(eta: list[float]) -> tuple[bytes, bytes]:
     return pb.vector3(eta[0], eta[1], eta[2]), pb.quaternion(x, y, z, w)
 
 
-def poses_euler(eta: np.ndarray) -> list[tuple[bytes, bytes]]:
-    """``pose_euler`` of each row of eta (n, 6), the trigonometry vectorised (numpy's sin and
-    cos may differ from ``math``'s in the last bit)."""
+def pose_values(position, quaternion) -> np.ndarray:
+    """(n, 7) rows (x, y, z, qx, qy, qz, qw) of NED positions (n, 3) and body -> NED
+    quaternions (n, 4) scalar first: the values of ``poses_in_frame`` and ``transforms_rows``."""
+    P = np.asarray(position, float).reshape(-1, 3)
+    Q = np.asarray(quaternion, float).reshape(-1, 4)
+    return np.column_stack((P, Q[:, 1:], Q[:, :1]))
+
+
+def euler_pose_values(eta) -> np.ndarray:
+    """``pose_values`` of poses eta (n, 6) = (x, y, z, phi, theta, psi), the quaternion of
+    ``quat_of_euler`` vectorised (numpy's sin and cos may differ from ``math``'s in the last
+    bit)."""
     E = np.asarray(eta, float).reshape(-1, 6)
     c, s = np.cos(0.5 * E[:, 3:]), np.sin(0.5 * E[:, 3:])
     cf, ct, cp = c.T
     sf, st, sp = s.T
-    Q = np.stack((sf * ct * cp - cf * st * sp, cf * st * cp + sf * ct * sp,
-                  cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp), axis=1)
-    v3, q4 = pb.vector3, pb.quaternion
-    return [(v3(*p), q4(*q)) for p, q in zip(E[:, :3].tolist(), Q.tolist())]
+    return np.column_stack((E[:, :3], sf * ct * cp - cf * st * sp, cf * st * cp + sf * ct * sp,
+                            cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp))
+
+
+def _pif(stamp: bytes, v: list[float], _variant: int = 0) -> bytes:
+    """A PoseInFrame in ned of v = (x, y, z, qx, qy, qz, qw)."""
+    return pose_in_frame(stamp, (pb.vector3(v[0], v[1], v[2]), pb.quaternion(v[3], v[4], v[5], v[6])))
+
+
+def _tf(stamp: bytes, v: list[float], _variant: int = 0) -> bytes:
+    """``transforms`` of v = (x, y, z, qx, qy, qz, qw)."""
+    return transforms(stamp, (pb.vector3(v[0], v[1], v[2]), pb.quaternion(v[3], v[4], v[5], v[6])))
+
+
+def poses_in_frame(t, values) -> list[bytes]:
+    """The PoseInFrame of each row of ``pose_values`` at the times t (s): row i is
+    ``pose_in_frame(timestamp(t[i]), ...)`` bit for bit (``pb.pack_rows``)."""
+    return pb.pack_rows(_pif, t, values)
+
+
+def transforms_rows(t, values) -> list[bytes]:
+    """``transforms`` of each row of ``pose_values`` at the times t (s) (``pb.pack_rows``)."""
+    return pb.pack_rows(_tf, t, values)
 
 
 def pose_in_frame(stamp: bytes, p: tuple[bytes, bytes]) -> bytes:
@@ -136,18 +164,46 @@ class Scene:
         self._tail = (b"".join(pb.sub(9, s) for s in self.spheres)
                       + b"".join(pb.sub(10, c) for c in self.cylinders))
 
-    def update(self, stamp: bytes, thrust) -> bytes:
+    def _encode(self, stamp: bytes, lengths: list[float], variant: int) -> bytes:
         """The SceneUpdate (entities = 2) of one SceneEntity (timestamp = 1, frame_id = 2,
-        id = 3, frame_locked = 5, arrows = 7, spheres = 9, cylinders = 10)."""
+        id = 3, frame_locked = 5, arrows = 7, spheres = 9, cylinders = 10): thruster i's
+        arrow drawn when base-3 digit i of ``variant`` is 1 (pushing) or 2 (pulling), its
+        shaft and head lengths ``lengths[2i]``, ``lengths[2i + 1]``."""
         arrows = []
         dbl, sub = pb.double, pb.sub
-        for parts, fi in zip(self._arrow_parts, np.asarray(thrust, float).reshape(-1).tolist()):
-            if not abs(fi) > 1e-6:          # also NaN
-                continue
-            n = abs(fi) / self.f_max
-            pose_, shaft_d, rest = parts[0] if fi > 0 else parts[1]
-            arrows.append(sub(7, pose_ + dbl(2, 0.8 * n) + shaft_d + dbl(4, 0.2 * n) + rest))
+        for i, parts in enumerate(self._arrow_parts):
+            state = variant // 3 ** i % 3
+            if state:
+                pose_, shaft_d, rest = parts[state - 1]
+                arrows.append(sub(7, pose_ + dbl(2, lengths[2 * i]) + shaft_d
+                                  + dbl(4, lengths[2 * i + 1]) + rest))
         return sub(2, sub(1, stamp) + self._head + b"".join(arrows) + self._tail)
+
+    def _arrows(self, thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(variant, lengths) of thrusts (n, thrusters): off at |f| <= 1e-6 (and NaN), 1 m
+        of arrow (0.8 shaft, 0.2 head) at f_max."""
+        F = np.asarray(thrust, float).reshape(-1, len(self._arrow_parts))
+        on = np.abs(F) > 1e-6
+        state = np.where(on, np.where(F > 0, 1, 2), 0)
+        variant = state @ (3 ** np.arange(F.shape[1]))
+        n = np.where(on, np.abs(F) / self.f_max, 0.0)
+        return variant, np.stack((0.8 * n, 0.2 * n), axis=2).reshape(len(F), -1)
+
+    def update(self, stamp: bytes, thrust) -> bytes:
+        """The SceneUpdate of the thrusts now (N): ``_arrows`` of one row, on floats."""
+        variant, lengths, f_max = 0, [], self.f_max
+        for i, fi in enumerate(np.asarray(thrust, float).reshape(-1).tolist()):
+            on = abs(fi) > 1e-6
+            n = abs(fi) / f_max if on else 0.0
+            variant += (0 if not on else 1 if fi > 0 else 2) * 3 ** i
+            lengths += (0.8 * n, 0.2 * n)
+        return self._encode(stamp, lengths, variant)
+
+    def updates(self, t, thrust) -> list[bytes]:
+        """``update`` of each row of thrust (n, thrusters) at the times t (s), bit for bit
+        (``pb.pack_rows``)."""
+        variant, lengths = self._arrows(thrust)
+        return pb.pack_rows(self._encode, t, lengths, variant)
 
 
 class Geodetic:
@@ -183,11 +239,41 @@ class Geodetic:
         return (self._ll[0] + a * dn + b * de, self._ll[1] + c * dn + g * de,
                 self.origin.alt - d)
 
+    def many(self, position) -> np.ndarray:
+        """(n, 3) latitude, longitude, altitude of NED positions (n, 3): a call per row in
+        order, the same floats, the linear map applied to the rows about each reference."""
+        P = np.asarray(position, float).reshape(-1, 3)
+        out = np.empty_like(P)
+        i, n = 0, len(P)
+        while i < n:
+            ref = self._ref
+            if ref is None or abs(P[i, 0] - ref[0]) + abs(P[i, 1] - ref[1]) > self.radius:
+                self._centre(float(P[i, 0]), float(P[i, 1]))
+                ref = self._ref
+            far = np.abs(P[i:, 0] - ref[0]) + np.abs(P[i:, 1] - ref[1]) > self.radius
+            j = i + int(np.argmax(far)) if far.any() else n
+            dn, de = P[i:j, 0] - ref[0], P[i:j, 1] - ref[1]
+            a, b, c, g = self._J
+            out[i:j, 0] = self._ll[0] + a * dn + b * de
+            out[i:j, 1] = self._ll[1] + c * dn + g * de
+            out[i:j, 2] = self.origin.alt - P[i:j, 2]
+            i = j
+        return out
+
+
+def _fix(stamp: bytes, v: list[float], _variant: int = 0) -> bytes:
+    return pb.location_fix(stamp, FRAME_BODY, v[0], v[1], v[2])
+
 
 def location_fix(stamp: bytes, geo: Geodetic, position) -> bytes:
     """A LocationFix of a NED position."""
-    lat, lon, alt = geo(position)
-    return pb.location_fix(stamp, FRAME_BODY, lat, lon, alt)
+    return _fix(stamp, geo(position))
+
+
+def location_fixes(t, geo: Geodetic, position) -> list[bytes]:
+    """``location_fix`` of each row of position (n, 3) at the times t (s), in order (the
+    reference moves as it would row by row), bit for bit (``pb.pack_rows``)."""
+    return pb.pack_rows(_fix, t, geo.many(position))
 
 
 def mission_geojson(ned: np.ndarray, origin: Origin | None) -> GeoJson:
