@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -143,6 +144,8 @@ def main() -> None:
                     "the buffered in-loop run")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each kind, the best kept")
     ap.add_argument("--json", action="store_true", help="also print the figures as one JSON line")
+    ap.add_argument("--after-only", action="store_true", help="only the after-run log (what "
+                    "auv sim writes): no in-loop runs, no per-call table")
     args = ap.parse_args()
     comp = None if args.compression == "none" else args.compression
     from auv.batch.closed_loop import run_closed_loop
@@ -173,6 +176,8 @@ def main() -> None:
             _, w, c = timed(lambda: record_closed_loop(
                 recorder_for(sc, tmp / "noview.mcap", "bench", compression=comp, view_rate=0), res))
             keep("after, no viewer topics", w, c)
+            if args.after_only:
+                continue
             (res_l, rec_l), w, c = timed(lambda: in_loop(sc, d, tmp / "loop.mcap", comp))
             keep("in loop", w, c)
             _, w, c = timed(lambda: in_loop(sc, d, tmp / "buffered.mcap", comp, args.buffer_rows))
@@ -180,10 +185,11 @@ def main() -> None:
             assert len(res_l.log["t"]) == ticks
             assert np.array_equal(res_l.sim.position, res.sim.position)   # logging changes nothing
         size = {p.name: p.stat().st_size for p in tmp.glob("*.mcap")}
-        per = calls(tmp, comp)
+        per = {} if args.after_only else calls(tmp, comp)
+    nan2 = (math.nan, math.nan)
     (w_off, c_off), (w_rec, c_rec), (w_nv, c_nv), (w_on, c_on), (w_bu, c_bu) = (
-        best["off"], best["after"], best["after, no viewer topics"], best["in loop"],
-        best["in loop, buffered"])
+        best["off"], best["after"], best["after, no viewer topics"], best.get("in loop", nan2),
+        best.get("in loop, buffered", nan2))
     tick_w, tick_c = 1e6 * w_off / ticks, 1e6 * c_off / ticks
     fig = {
         "scenario": args.scenario, "duration_s": d, "ticks": ticks, "compression": args.compression,
@@ -197,7 +203,7 @@ def main() -> None:
                     "us_per_tick": 1e6 * (w_on - w_off) / ticks,
                     "cpu_us_per_tick": 1e6 * (c_on - c_off) / ticks,
                     "share_cpu": (c_on - c_off) / c_off, "mcap_bytes": size.get("loop.mcap"),
-                    "messages": sum(rec_l.counts.values())},
+                    "messages": None if args.after_only else sum(rec_l.counts.values())},
         "in_loop_buffered": {"buffer_rows": args.buffer_rows, "wall_s": w_bu, "cpu_s": c_bu,
                              "factor": d / w_bu, "cpu_us_per_tick": 1e6 * (c_bu - c_off) / ticks,
                              "share_cpu": (c_bu - c_off) / c_off},
@@ -219,6 +225,10 @@ def main() -> None:
           f"shared machine's drift): median {100 * med:4.1f} % of a tick (each: "
           + ", ".join(f"{100 * x:.1f}" for x in shares) + ")")
     b = fig["in_loop"]
+    if args.after_only:
+        if args.json:
+            print(json.dumps(fig))
+        return
     print(f"  MCAP in the loop:    factor {d / w_on:6.1f} x realtime (CPU {d / c_on:6.1f}), logging "
           f"{b['us_per_tick']:5.1f} us wall / {b['cpu_us_per_tick']:5.1f} us CPU per tick "
           f"= {100 * b['share_cpu']:4.1f} % of a tick (CPU), {b['messages'] / ticks:.1f} messages/tick")

@@ -13,6 +13,9 @@ then (at a control tick) the battery, estimate, reference and command.
 from __future__ import annotations
 
 import math
+from collections import deque
+from itertools import repeat
+from operator import call
 
 import numpy as np
 
@@ -123,8 +126,7 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
     by_stream[:] = loggers
     fn = by_stream[rank[order]]
     pl = np.fromiter((p for _, _, items in streams for p in items), dtype=object, count=n_msg)[order]
-    for f, p, lt in zip(fn.tolist(), pl.tolist(), log_time.tolist()):
-        f(p, lt, None)
+    deque(map(call, fn.tolist(), pl.tolist(), log_time.tolist(), repeat(None, n_msg)), maxlen=0)
     for topic, ts, _ in streams:
         if topic != "event" and topic not in view.SCHEMAS:
             rec.counted(topic, len(ts))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+from bisect import bisect_left
 import struct
 import threading
 from dataclasses import dataclass
@@ -83,12 +84,12 @@ def view_indices(t, rate: float) -> list[int]:
     viewer topics at, for a view rate (Hz; 0: none)."""
     if not rate > 0:
         return []
-    T = np.asarray(t, float)
+    T = np.asarray(t, float).tolist()
     dt, nxt, out, i, n = 1.0 / rate, -math.inf, [], 0, len(T)
     while i < n:                        # the row at or after each next view time
-        nxt = _next(nxt, float(T[i]), dt)
+        nxt = _next(nxt, T[i], dt)
         out.append(i)
-        i = max(int(np.searchsorted(T, nxt, "left")), i + 1)
+        i = max(bisect_left(T, nxt, i + 1), i + 1)
     return out
 
 
