@@ -139,7 +139,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=200.0, help="s simulated (default 200)")
     ap.add_argument("--scenario", default="configs/scenarios/ch5_spiral.yaml")
-    ap.add_argument("--compression", default="lz4", choices=("lz4", "zstd", "none"))
+    ap.add_argument("--compression", default="none", choices=("lz4", "zstd", "none"),
+                    help="chunk compression (default none, as auv sim and the processes write)")
     ap.add_argument("--buffer-rows", type=int, default=32, help="Recorder(buffer_rows=...) of "
                     "the buffered in-loop run")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each kind, the best kept")

@@ -182,6 +182,11 @@ def test_many_scenes_are_the_per_row_bytes():
     F[3, 1], F[4, 2], F[5] = math.nan, 1e-7, -1e-5         # NaN and tiny: no arrow
     for t, f, b in zip(ROW_TIMES.tolist(), F, scene.updates(ROW_TIMES, F)):
         assert b == scene.update(view.timestamp(t), f)
+    # steady thrust (every thruster pushing, one pulling): few shapes, each a template
+    G = np.abs(F) + 0.5
+    G[:, 2] *= -1.0
+    for t, f, b in zip(ROW_TIMES.tolist(), G, scene.updates(ROW_TIMES, G)):
+        assert b == scene.update(view.timestamp(t), f)
 
 
 def test_many_location_fixes_are_the_per_row_bytes_as_the_reference_moves():
@@ -197,8 +202,10 @@ def test_many_location_fixes_are_the_per_row_bytes_as_the_reference_moves():
 
 
 def test_pack_rows_refuses_an_encoder_that_changes_its_values():
+    """(On a shape of many rows: the rows of a rare shape are encoded one by one.)"""
     with pytest.raises(ValueError, match="one double"):
-        pb.pack_rows(lambda st, v, _: pb.double(1, 2.0 * v[0]) + pb.sub(2, st), [1.0], [[3.0]])
+        pb.pack_rows(lambda st, v, _: pb.double(1, 2.0 * v[0]) + pb.sub(2, st), [1.0] * 50,
+                     [[3.0]] * 50)
 
 
 def test_view_rows_are_the_per_call_rule():

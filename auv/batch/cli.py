@@ -41,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="override the scenario duration (s)")
     ap.add_argument("--set", dest="overrides", default="{}",
                     help='JSON object merged into the scenario, e.g. \'{"reference": {"t_ramp": 5}}\'')
+    ap.add_argument("--mcap-compression", choices=("none", "lz4", "zstd"), default="none",
+                    help="chunk compression of run.mcap (default none, as the processes' logs: "
+                         "lz4 adds about a fifth to the logging time for files 1.5x smaller)")
     args = ap.parse_args(argv)
     con = Console()
     try:
@@ -82,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         from .plots import plot_closed_loop, plot_run
         plot_closed_loop(cl, out, sc.name) if closed else plot_run(res, out, sc.name)
     from .record import record_closed_loop, record_sim, recorder_for     # run.mcap (auv report)
-    rec = recorder_for(sc, out / "run.mcap", "auv sim")
+    comp = None if args.mcap_compression == "none" else args.mcap_compression
+    rec = recorder_for(sc, out / "run.mcap", "auv sim", compression=comp)
     record_closed_loop(rec, cl) if closed else record_sim(rec, res)
     files = sorted(p.name for p in out.iterdir())
     con.print(f"wrote {out}/ ({', '.join(files)})")

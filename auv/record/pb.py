@@ -174,6 +174,7 @@ def _stamp_bytes(sec: np.ndarray, nsec: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 _SENT_A = _D.unpack(b"\x11" * 8)[0]
+_FEW = 12          # rows of a shape below which a template (some 20 numpy calls) costs more
 _MARK = [_D.unpack(bytes([0x40 + j]) * 8)[0] for j in range(48)]
 
 
@@ -186,7 +187,8 @@ def pack_rows(encode, t, values, variant=None) -> list[bytes]:
     Rows of one shape (their stamp's byte length, which values are 0.0 and so left out, the
     variant) are the same bytes but for the stamp and the values: per shape the encoder is
     called three times with sentinel values to find where they go, then every row of that
-    shape is the template with its stamp and values copied in (a few numpy calls)."""
+    shape is the template with its stamp and values copied in (a few numpy calls). A shape of
+    a few rows only is encoded row by row."""
     V = np.asarray(values, np.float64)
     n = len(V)
     if n == 0:
@@ -207,6 +209,9 @@ def pack_rows(encode, t, values, variant=None) -> list[bytes]:
     for a, b in zip(np.r_[0, cut].tolist(), np.r_[cut, n].tolist()):
         sk = int(key[a])
         gl, gv = sk & 15, sk >> (4 + k)
+        if b - a <= _FEW:                       # a rare shape: encoded row by row
+            out[order[a:b]] = [encode(S[i, :gl].tobytes(), V[i].tolist(), gv) for i in range(a, b)]
+            continue
         gz = [bool(sk >> (4 + j) & 1) for j in range(k)]
         base = [0.0 if z else _SENT_A for z in gz]
         T1 = np.frombuffer(encode(b"\x33" * gl, base, gv), np.uint8)
