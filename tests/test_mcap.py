@@ -135,6 +135,22 @@ def test_auv_report_gives_the_runs_own_metrics_exactly(sim_run, tmp_path):
     assert (out / "estimation.png").stat().st_size > 10_000
 
 
+def test_auv_sim_writes_uncompressed_chunks_unless_asked(sim_run, tmp_path):
+    """The default file's chunks are uncompressed (as the processes' logs); with
+    ``--mcap-compression lz4`` the same run gives lz4 chunks holding the same messages."""
+    from auv.batch.cli import main as auv_sim
+    out = tmp_path / "lz4"
+    assert auv_sim([str(SCENARIO), "--duration", str(DURATION), "--set", SET, "--out", str(out),
+                    "--no-plots", "--mcap-compression", "lz4"]) == 0
+    plain, msgs = _messages(sim_run / "run.mcap")
+    packed, msgs_lz4 = _messages(out / "run.mcap")
+    assert {c.compression for c in plain.chunk_indexes} == {""}
+    assert {c.compression for c in packed.chunk_indexes} == {"lz4"}
+    assert (out / "run.mcap").stat().st_size < 0.8 * (sim_run / "run.mcap").stat().st_size
+    same = [m for m in msgs if m[0] not in ("/run/info", "/run/end")]     # paths, wall times
+    assert [m for m in msgs_lz4 if m[0] not in ("/run/info", "/run/end")] == same
+
+
 def test_our_record_splitter_gives_what_the_mcap_library_gives(sim_run, tmp_path):
     """auv.record.reader frames the records itself (for speed) and lets the mcap library parse
     the chunks, schemas and channels: every topic's payloads, in file order, equal the
