@@ -182,6 +182,13 @@ def test_many_scenes_are_the_per_row_bytes():
     F[3, 1], F[4, 2], F[5] = math.nan, 1e-7, -1e-5         # NaN and tiny: no arrow
     for t, f, b in zip(ROW_TIMES.tolist(), F, scene.updates(ROW_TIMES, F)):
         assert b == scene.update(view.timestamp(t), f)
+    # thrust columns other than the hull's thrusters (a generalised-force run has none): the
+    # thrusters of both are drawn, as zip pairs them
+    for cols in (0, 2, 6):
+        H = RNG.normal(0.0, 6.0, (30, cols))
+        for t, f, b in zip(ROW_TIMES[:30].tolist(), H, scene.updates(ROW_TIMES[:30], H)):
+            assert b == scene.update(view.timestamp(t), f)
+    assert scene.updates(ROW_TIMES[:3], np.zeros((3, 0)))[0] == scene.update(view.timestamp(0.0), [])
     # steady thrust (every thruster pushing, one pulling): few shapes, each a template
     G = np.abs(F) + 0.5
     G[:, 2] *= -1.0

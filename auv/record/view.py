@@ -181,8 +181,13 @@ class Scene:
 
     def _arrows(self, thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(variant, lengths) of thrusts (n, thrusters): off at |f| <= 1e-6 (and NaN), 1 m
-        of arrow (0.8 shaft, 0.2 head) at f_max."""
-        F = np.asarray(thrust, float).reshape(-1, len(self._arrow_parts))
+        of arrow (0.8 shaft, 0.2 head) at f_max; a thruster without a column (a run
+        commanding generalised forces, no thrusters) is off."""
+        A = np.asarray(thrust, float)
+        A = A.reshape(len(A), -1) if A.ndim == 2 else A.reshape(1, -1)
+        m = min(A.shape[1], len(self._arrow_parts))          # as zip: the thrusters of both
+        F = np.zeros((len(A), len(self._arrow_parts)))
+        F[:, :m] = A[:, :m]
         on = np.abs(F) > 1e-6
         state = np.where(on, np.where(F > 0, 1, 2), 0)
         variant = state @ (3 ** np.arange(F.shape[1]))
@@ -192,7 +197,8 @@ class Scene:
     def update(self, stamp: bytes, thrust) -> bytes:
         """The SceneUpdate of the thrusts now (N): ``_arrows`` of one row, on floats."""
         variant, lengths, f_max = 0, [], self.f_max
-        for i, fi in enumerate(np.asarray(thrust, float).reshape(-1).tolist()):
+        m = len(self._arrow_parts)
+        for i, fi in enumerate(np.asarray(thrust, float).reshape(-1).tolist()[:m]):
             on = abs(fi) > 1e-6
             n = abs(fi) / f_max if on else 0.0
             variant += (0 if not on else 1 if fi > 0 else 2) * 3 ** i
