@@ -86,7 +86,8 @@ def record_sim(rec: Recorder, sim, log: dict | None = None, events=None,
         nu=sim.nu, thrust=sim.thrust, tau=sim.tau, u=sim.u, b=sim.b)))
     vi = view_indices(T, rec.view_rate)
     tv = T[vi]
-    streams += [(topic, tv.tolist(), ps) for topic, ps in rec.view_truth_rows(
+    tvl = tv.tolist()
+    streams += [(topic, tvl, ps) for topic, ps in rec.view_truth_rows(
         tv, sim.position[vi], sim.quaternion[vi], sim.thrust[vi])]
     tc = log.get("t")
     if tc is not None and len(tc):

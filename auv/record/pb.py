@@ -145,10 +145,6 @@ def stamps(t) -> tuple[np.ndarray, np.ndarray]:
     return sec.astype(np.int64), nsec
 
 
-def _timestamp_of(sec: int, nsec: int) -> bytes:
-    return uint(1, int(sec)) + uint(2, int(nsec))
-
-
 def _varint_len(v: np.ndarray) -> np.ndarray:
     """Bytes of the varint of each 0 <= v < 2**42 (0 for 0: the field is left out)."""
     return sum((v >= (1 << (7 * i))).astype(np.int64) for i in range(6))
@@ -234,7 +230,8 @@ def pack_rows(encode, t, values, variant=None) -> list[bytes]:
             B[:, d.reshape(-1)] = np.ascontiguousarray(V[a:b, cols]).view(np.uint8)
         blob, W = B.tobytes(), B.shape[1]
         r = int(order[a])                       # the shape's first row, encoded as it is
-        if blob[:W] != encode(_timestamp_of(sec[r], nsec[r]), V[a].tolist(), gv):
+        stamp = timestamp_ns(int(sec[r]) * 1_000_000_000 + int(nsec[r]))
+        if blob[:W] != encode(stamp, V[a].tolist(), gv):
             raise ValueError("pack_rows: the encoder's bytes depend on its values otherwise")
         out[order[a:b]] = [blob[i:i + W] for i in range(0, (b - a) * W, W)]
     return out.tolist()

@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import json
 import math
-from bisect import bisect_left
 import struct
 import threading
+from bisect import bisect_left
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable

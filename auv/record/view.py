@@ -86,14 +86,17 @@ def euler_pose_values(eta) -> np.ndarray:
                             cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp))
 
 
+def _pose_row(v: list[float]) -> tuple[bytes, bytes]:
+    """``pose`` of a row of ``pose_values`` (x, y, z, qx, qy, qz, qw)."""
+    return pb.vector3(v[0], v[1], v[2]), pb.quaternion(v[3], v[4], v[5], v[6])
+
+
 def _pif(stamp: bytes, v: list[float], _variant: int = 0) -> bytes:
-    """A PoseInFrame in ned of v = (x, y, z, qx, qy, qz, qw)."""
-    return pose_in_frame(stamp, (pb.vector3(v[0], v[1], v[2]), pb.quaternion(v[3], v[4], v[5], v[6])))
+    return pose_in_frame(stamp, _pose_row(v))
 
 
 def _tf(stamp: bytes, v: list[float], _variant: int = 0) -> bytes:
-    """``transforms`` of v = (x, y, z, qx, qy, qz, qw)."""
-    return transforms(stamp, (pb.vector3(v[0], v[1], v[2]), pb.quaternion(v[3], v[4], v[5], v[6])))
+    return transforms(stamp, _pose_row(v))
 
 
 def poses_in_frame(t, values) -> list[bytes]:
