@@ -302,8 +302,8 @@ class PlantProcess:
                         for tj, y in zip(p.times(m).tolist(), Y):
                             rows.append((tj, y[:nx].copy(), u, y[nx + 9:nx + 9 + nb].copy(),
                                          self.cmd_t))
-                    else:
-                        states.extend((st, u) for st in p.states(Y))
+                    else:                                 # the tick's truth: one block at _flush
+                        states.append(Y.copy())
                     self._apply_events()
                     for smp in self.suite.poll(p):
                         samples.append(smp)
@@ -325,9 +325,9 @@ class PlantProcess:
             for t, x, u, b, cmd_t in rows:
                 self.log.append(t=t, x=x, u=u, b=b, cmd_t=cmd_t)
             rows.clear()
-        if states:
-            for st, u in states:
-                self.rec.log_state(st, u)
+        if states:                                    # the steps since the last tick, u held
+            Y = states[0] if len(states) == 1 else np.concatenate(states)
+            self.rec.log_truth_rows(u=self.u, **self.plant.truth_rows(Y))
             states.clear()
         for st in truths:
             self._publish(st)

@@ -257,6 +257,46 @@ def test_buffered_rows_are_the_same_messages(tmp_path):
     assert payloads[0] == payloads[32]
 
 
+def test_truth_rows_of_a_tick_are_the_per_step_messages_in_order(tmp_path):
+    """``log_truth_rows`` (the plant process logs its steps of a tick as one block) writes the
+    bytes, log times and order of ``log_truth`` per step, viewer topics included (the scene's
+    thrust arrows and the map fix come from the block's rows); a block with a bad column goes
+    row by row and is dropped as log_truth drops it."""
+    from auv.record.info import DEFAULT_ORIGIN
+    from auv.record.recorder import VehicleGeometry
+    from auv.vehicle.model import load_vehicle
+    rng = np.random.default_rng(7)
+    geo = VehicleGeometry.of(load_vehicle(ROOT / "configs" / "vehicles" / "mares.yaml"))
+    blocks = []
+    for k in range(60):                                   # ticks of 1..5 steps of 5 ms
+        m = int(rng.integers(1, 6))
+        t0 = 0.005 * sum(len(b[0]) for b in blocks)
+        cols = [rng.normal(size=(m, n)) for n in (3, 4, 3, 6, 4, 6)]
+        cols[0][:, 2] = rng.uniform(-1, 20, m)            # depth, some above the surface
+        blocks.append((t0 + 0.005 * np.arange(1, m + 1), *cols, rng.normal(size=4),
+                       rng.normal(size=(m, 6))))
+    blocks[11] = (blocks[11][0], np.zeros((len(blocks[11][0]), 2)), *blocks[11][2:])   # bad position
+    blocks[12] = (*blocks[12][:5], np.zeros((len(blocks[12][0]), 2)), *blocks[12][6:])  # 2 thrusters
+    got = {}
+    for mode in ("rows", "block"):
+        rec = Recorder(tmp_path / f"{mode}.mcap", vehicle=geo, origin=DEFAULT_ORIGIN)
+        for t, pos, q, eu, nu, thr, tau, u, b in blocks:
+            if mode == "block":
+                rec.log_truth_rows(t, pos, q, eu, nu, thr, tau, u, b)
+            else:
+                for j in range(len(t)):
+                    rec.log_truth(float(t[j]), pos[j], q[j], eu[j], nu[j], thr[j], tau[j], u, b[j])
+        rec.close()
+        got[mode] = [(topic, lt, data) for topic, lt, data in _messages(tmp_path / f"{mode}.mcap")[1]
+                     if topic != "/run/end"]
+        got[mode + " counts"] = (rec.counts, rec.dropped)
+    assert got["rows"] == got["block"]
+    assert got["rows counts"] == got["block counts"]
+    n_bad = len(blocks[11][0])
+    assert got["block counts"][1] == {"/truth": n_bad}
+    assert {"/tf", "/viz/pose", "/viz/scene", "/viz/fix"} <= {m[0] for m in got["block"]}
+
+
 def test_bad_input_is_counted_and_dropped_not_raised(tmp_path):
     rec = Recorder(tmp_path / "bad.mcap", view_rate=0)
     z6 = np.zeros(6)

@@ -297,6 +297,47 @@ class Recorder:
             return
         self._put("/truth", t, payload)
 
+    def log_truth_rows(self, t, position, quaternion, euler, nu, thrust, tau, u, b) -> None:
+        """``log_truth`` of m plant steps at once: times t (m,), each field an (m, k) column
+        and u (n_u,) the command held over all of them (the plant process's steps of one
+        tick). The same messages in the same order, viewer topics included; the m rows are
+        packed as one float64 array instead of m byte joins (about a quarter of the time).
+        Columns of other shapes (or buffered mode) take the per-row path, which drops them."""
+        tl = np.asarray(t, float).tolist()
+        m = len(tl)
+        try:
+            if self._rows or np.shape(b) != (m, 6):
+                raise ValueError("per row")
+            n_t, n_u = np.shape(thrust)[1], np.size(u)
+            a = 17 + 1 + n_t                               # t, position .. nu, count, thrust
+            M = np.empty((m, a + 6 + 1 + n_u + 6))
+            M[:, 0] = tl
+            M[:, 1:4] = position
+            M[:, 4:8] = quaternion
+            M[:, 8:11] = euler
+            M[:, 11:17] = nu
+            M[:, 18:a] = thrust
+            M[:, a:a + 6] = tau
+            M[:, a + 7:a + 7 + n_u] = u
+            M[:, a + 7 + n_u:] = b
+            C = M.view(np.uint64)                          # the two sequences' count slots
+            C[:, 17] = n_t
+            C[:, a + 6] = n_u
+        except (TypeError, ValueError, IndexError):
+            cols = (position, quaternion, euler, nu, thrust, tau)
+            for j, tj in enumerate(tl):
+                self.log_truth(tj, *(np.asarray(c)[j] for c in cols), u, np.asarray(b)[j])
+            return
+        blob, L = M.tobytes(), 8 * M.shape[1]
+        head, log, nxt = cdr.HEADER, self._log["/truth"], self._next_view
+        for j, tj in enumerate(tl):
+            log(head + blob[j * L:(j + 1) * L], ns(tj), None)
+            if tj >= nxt["truth"]:
+                nxt["truth"] = _next(nxt["truth"], tj, self._view_dt)
+                self.view_truth(tj, M[j, 1:4], M[j, 4:8], M[j, 18:a])
+        self.counts["/truth"] = self.counts.get("/truth", 0) + m
+        self._dirty = True
+
     def log_state(self, state, u) -> None:
         """``log_truth`` of a ``PlantState`` and the command it held."""
         self.log_truth(state.t, state.position, state.quaternion, state.euler, state.nu,
