@@ -36,7 +36,6 @@ import numpy as np
 from autopilot.guidance.trajectories import Reference
 from auv.vehicle.model import VehicleModel
 
-from ._kernels import alpha_out, backstepping_step, pack
 from .base import ControlOutput
 from .underactuated import DOF
 
@@ -65,7 +64,9 @@ class Backstepping:
         self.M2qr = M[4:6, 4:6].copy()
         self.actuated = (DOF["surge"], DOF["pitch"], DOF["yaw"])
         self.tau_prev = np.zeros(6)
-        self._c = pack(M, model.M_inv, model.params.D_derivs, self.M1, self.M1_inv, self.M2qr, self.M1_sq,
+        from . import _kernels                 # here: numba costs ~0.35 s of a start that flies another law
+        self._alpha_out, self._kernel = _kernels.alpha_out, _kernels.backstepping_step
+        self._c = _kernels.pack(M, model.M_inv, model.params.D_derivs, self.M1, self.M1_inv, self.M2qr, self.M1_sq,
                        model.WB, model.rW, gains.k_e, gains.K_phi, gains.K_z2, gains.delta, float(gains.fd_eps))
 
     def reset(self) -> None:
@@ -79,7 +80,7 @@ class Backstepping:
     def _alpha(self, eta: np.ndarray, nu: np.ndarray, ref: Reference):
         """(alpha, phi, S(M1 delta) + Gamma, e) of eq 3.16 at this state (the step's kernel)."""
         o = np.empty(18)
-        alpha_out(np.concatenate((eta, nu, ref.eta[:3], ref.eta_dot[:3], ref.eta_ddot[:3]), dtype=float), self._c, o)
+        self._alpha_out(np.concatenate((eta, nu, ref.eta[:3], ref.eta_dot[:3], ref.eta_ddot[:3]), dtype=float), self._c, o)
         return o[0:3], o[3:6], o[6:15].reshape(3, 3), o[15:18]
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
@@ -88,7 +89,7 @@ class Backstepping:
         s = np.concatenate((eta, nu, ref.eta[:3], ref.eta_dot[:3], ref.eta_ddot[:3], ref.eta_dddot[:3],
                             self.tau_prev), dtype=float)
         out = np.empty(10)
-        backstepping_step(s, self._c, out)
+        self._kernel(s, self._c, out)
         return ControlOutput(tau=out[:6], H_s=float(out[6]), eta_d=ref.eta, extra={"alpha": out[7:]})
 
     def applied(self, tau: np.ndarray) -> None:

@@ -48,7 +48,6 @@ from auv.vehicle.messages import DepthSample, InsSample, PositionFix, SensorSamp
 from auv.vehicle.model import VehicleModel
 
 from .base import FIX_TYPES, Estimate, FixBookkeeping, History, Ledger, all_finite, take_fix
-from .kernels import ekf_nu_terms, ekf_predict, kf_update
 
 
 class ModelConstants:
@@ -116,6 +115,7 @@ def f_and_jacobian(x: Sequence[float], tau: Sequence[float], c: ModelConstants,
         yw * ctsf + zw * ctcf, yw * st * cf - zw * st * sf, -xw * ctsf, zw * ct - xw * st * cf,
         -xw * ctcf, xw * st * sf - yw * ct)
     if full:
+        from .kernels import ekf_nu_terms      # here: numba costs ~0.35 s of a start without the EKF
         ekf_nu_terms(np.array(x[:12], dtype=float), f, A, c.M, c.M_inv, c.D)
     return f, A
 
@@ -150,6 +150,8 @@ def _selection(m: int, pairs: Sequence[tuple[int, ...]]) -> np.ndarray:
 class EKF(FixBookkeeping):
     def __init__(self, model: VehicleModel, gains: EKFGains, eta0: np.ndarray,
                  nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
+        from . import kernels                  # here: numba costs ~0.35 s of a start without the EKF
+        self._kf_update, self._ekf_predict = kernels.kf_update, kernels.ekf_predict
         self.model = model
         self.k = gains
         self.x = np.concatenate([eta0, np.zeros(6) if nu0 is None else nu0, np.zeros(6)]).astype(float)
@@ -185,7 +187,7 @@ class EKF(FixBookkeeping):
 
     def _update(self, H: np.ndarray, R_diag: np.ndarray, innov: np.ndarray,
                 gate: bool = False, channel: str = "ins") -> bool:
-        nis = kf_update(self.x, self.P, H, R_diag, innov, self.k.gate_chi2 if gate else 0.0, 3, 6,
+        nis = self._kf_update(self.x, self.P, H, R_diag, innov, self.k.gate_chi2 if gate else 0.0, 3, 6,
                         *self._work_update[H.shape[0]])
         if nis < 0.0:
             return False
@@ -200,7 +202,7 @@ class EKF(FixBookkeeping):
         if dt > 0:
             mc = self._mc
             f, A = f_and_jacobian(self.x[:12].tolist(), tau, mc, full=False)
-            ekf_predict(self.x, self.P, f, A, dt, self._bias_rate, self._Qc_diag, mc.M, mc.M_inv, mc.D,
+            self._ekf_predict(self.x, self.P, f, A, dt, self._bias_rate, self._Qc_diag, mc.M, mc.M_inv, mc.D,
                         *self._work_predict)
             self.t = t
 

@@ -1,21 +1,19 @@
 """The chapter-2 dynamics: C(nu), D(nu), g(eta), nu_dot of eq 2.15 and its surface form.
 
-VehicleModel calls these. They are plain Python (no numba compile at start), registered with
-numba's ``register_jitable`` so a compiled kernel can call them too. The plant's compiled step
-(plant_sim.integrator) has its own copy of the arithmetic, operation for operation, tested bit
-for bit against these (tests/test_surface.py).
+VehicleModel calls these. They are plain Python and import no numba (a process that only
+needs the model does not pay its import). The plant's compiled step (plant_sim.integrator) has
+its own copy of the arithmetic, operation for operation, tested bit for bit against these
+(tests/test_surface.py).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba.extending import register_jitable
 
 from .kinematics import S
 
 
-@register_jitable
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A @ x as a plain loop (faster than a BLAS call for 3x3 and 6x6)."""
     n, m = A.shape
@@ -28,7 +26,6 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@register_jitable
 def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """C(nu) of eq 2.11 for a 6x6 inertia M (linear in M: C(M_RB + M_A) = C_RB + C_A)."""
     Mnu = matvec(M, nu)
@@ -41,13 +38,11 @@ def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return C
 
 
-@register_jitable
 def damping(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Quadratic damping D(nu) of eq 2.32: D_ij = -(derivative)_ij |nu_j|."""
     return -D_derivs * np.abs(nu)         # column j times |nu_j|
 
 
-@register_jitable
 def restoring(WB: float, rW: np.ndarray, r3: np.ndarray) -> np.ndarray:
     """Restoring vector g(eta) of eq 5.5 (Fossen).
 
@@ -61,7 +56,6 @@ def restoring(WB: float, rW: np.ndarray, r3: np.ndarray) -> np.ndarray:
                      -xw * ctsf - yw * st))
 
 
-@register_jitable
 def coriolis_times_nu(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """C(nu) nu of eq 2.11 without forming C: [nu2 x a; nu1 x a + nu2 x b], [a; b] = M nu
     (Kirchhoff's equations; tested equal to coriolis(M, nu) @ nu)."""
@@ -73,7 +67,6 @@ def coriolis_times_nu(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
                      u * a1 - v * a0 + p * b1 - q * b0))
 
 
-@register_jitable
 def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of eq 2.32 without forming D."""
     out = np.zeros(6)
@@ -85,7 +78,6 @@ def damping_times_nu(D_derivs: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return out
 
 
-@register_jitable
 def relative_velocity(nu: np.ndarray, nu_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(nu_r, nu_c_dot): the velocity relative to a constant irrotational current nu_c (body
     frame, linear part) and the current's body-frame rate of change nu_c_dot = -omega x nu_c."""
@@ -101,7 +93,6 @@ def relative_velocity(nu: np.ndarray, nu_c: np.ndarray) -> tuple[np.ndarray, np.
     return nu_r, nuc_dot
 
 
-@register_jitable
 def body_accel(M_inv: np.ndarray, M_RB: np.ndarray, M_A: np.ndarray, D_derivs: np.ndarray,
                WB: float, rW: np.ndarray, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
                nu_c: np.ndarray) -> np.ndarray:
@@ -123,7 +114,6 @@ RHO_AIR_OVER_WATER = 1.2 / 1025.0   # air / sea-water density: the drag of the h
 ZETA_WAVE = 0.2     # damping ratio of heave at the waterline, by wave making (see surface_body_accel)
 
 
-@register_jitable
 def immersed_fraction(z: float, d: float) -> float:
     """Immersed fraction f of a horizontal circular hull of diameter ``d`` whose axis is at
     depth ``z`` (NED, z = 0 the sea surface, z down).
@@ -148,7 +138,6 @@ def immersed_fraction(z: float, d: float) -> float:
     return (theta - math.sin(theta)) / (2.0 * math.pi)
 
 
-@register_jitable
 def waterline_breadth_sq(z: float, d: float) -> float:
     """(c / d)^2 of the waterline chord c = 2 sqrt(h (d - h)) of the hull at depth z (see
     ``immersed_fraction``): 4 h (d - h) / d^2, 1 at z = 0, 0 out of the band |z| < d/2."""
@@ -165,7 +154,6 @@ def wave_heave_damping(B: float, d: float, m33: float, zeta: float = ZETA_WAVE) 
     return 2.0 * zeta * math.sqrt(4.0 * B / (math.pi * d) * m33)
 
 
-@register_jitable
 def surface_body_accel(f: float, d_w: float, M_RB: np.ndarray, M_A: np.ndarray,
                        D_derivs: np.ndarray, W: float, B: float, rgW: np.ndarray, rbB: np.ndarray,
                        eps_air: float, r3: np.ndarray, nu: np.ndarray, tau: np.ndarray,
@@ -226,7 +214,6 @@ def surface_body_accel(f: float, d_w: float, M_RB: np.ndarray, M_A: np.ndarray,
     return solve(M_RB + f * M_A, rhs)
 
 
-@register_jitable
 def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with A x = b by Gaussian elimination with partial pivoting (A small and square). Unlike
     np.linalg.solve it does not raise on a non-finite entry: NaN flows on, and the plant reports

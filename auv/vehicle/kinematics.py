@@ -2,26 +2,22 @@
 
 Euler angles are ZYX (roll phi, pitch theta, yaw psi), Fossen's convention. Quaternions
 are scalar-first ``[q0, q1, q2, q3]`` and rotate body vectors into NED: ``v_n = R(q) v_b``.
-They take and return plain numpy float arrays. They are plain Python (no numba compile at
-start: the plant's compiled step has its own copy of the arithmetic, plant_sim.integrator),
-registered with numba's ``register_jitable`` so a compiled kernel can still call them (they
-are then compiled into that kernel, with the same arithmetic).
+They take and return plain numpy float arrays. They are plain Python and import no numba
+(a process that only needs the model does not pay its import): the compiled kernels
+(plant_sim.integrator, the autopilot's) carry their own copy of the arithmetic.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba.extending import register_jitable
 
 
-@register_jitable
 def S(lam: np.ndarray) -> np.ndarray:
     """Skew-symmetric cross-product matrix S(lambda), eq 2.9: S(a) b = a x b."""
     return np.array(((0.0, -lam[2], lam[1]), (lam[2], 0.0, -lam[0]), (-lam[1], lam[0], 0.0)))
 
 
-@register_jitable
 def J1_rows(cf: float, sf: float, ct: float, st: float, cp: float, sp: float) -> tuple:
     """J1(eta2) of eq 2.3 (the rotation body -> NED), row-major, from the angles' cos / sin."""
     return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
@@ -39,7 +35,6 @@ def J1(eta2: np.ndarray) -> np.ndarray:
                      (-st, ct * sf, cf * ct)))
 
 
-@register_jitable
 def J2(eta2: np.ndarray) -> np.ndarray:
     """Angular-velocity transform body rates -> Euler rates, eq 2.5.
 
@@ -51,7 +46,6 @@ def J2(eta2: np.ndarray) -> np.ndarray:
     return np.array(((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct)))
 
 
-@register_jitable
 def J2_inv(eta2: np.ndarray) -> np.ndarray:
     """Closed-form inverse of J2 (Euler rates -> body rates); defined for every angle."""
     cf, sf = math.cos(eta2[0]), math.sin(eta2[0])
@@ -59,7 +53,6 @@ def J2_inv(eta2: np.ndarray) -> np.ndarray:
     return np.array(((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf)))
 
 
-@register_jitable
 def J(eta: np.ndarray) -> np.ndarray:
     """Full kinematic transform eta_dot = J(eta) nu (eq 2.14; eq 4.3 with the missing nu)."""
     out = np.zeros((6, 6))
@@ -68,7 +61,6 @@ def J(eta: np.ndarray) -> np.ndarray:
     return out
 
 
-@register_jitable
 def J_inv(eta: np.ndarray) -> np.ndarray:
     """Inverse of J(eta): J1 transposed and the closed-form inverse of J2."""
     out = np.zeros((6, 6))
@@ -77,7 +69,6 @@ def J_inv(eta: np.ndarray) -> np.ndarray:
     return out
 
 
-@register_jitable
 def quat_from_euler(eta2: np.ndarray) -> np.ndarray:
     """Unit quaternion of the ZYX Euler angles (phi, theta, psi)."""
     cf, sf = math.cos(0.5 * eta2[0]), math.sin(0.5 * eta2[0])
@@ -87,7 +78,6 @@ def quat_from_euler(eta2: np.ndarray) -> np.ndarray:
                      cf * st * cp + sf * ct * sp, cf * ct * sp - sf * st * cp))
 
 
-@register_jitable
 def quat_to_R(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body -> NED of a unit quaternion (equals J1 of its Euler angles)."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
@@ -96,7 +86,6 @@ def quat_to_R(q: np.ndarray) -> np.ndarray:
                      (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), 1 - 2 * (q1 * q1 + q2 * q2))))
 
 
-@register_jitable
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (phi, theta, psi) of a unit quaternion; theta in [-pi/2, pi/2]."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
@@ -106,7 +95,6 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
                      math.atan2(2 * (q1 * q2 + q0 * q3), 1 - 2 * (q2 * q2 + q3 * q3))))
 
 
-@register_jitable
 def quat_dot(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Quaternion kinematics q_dot = 1/2 q (x) [0, omega] for body rates omega."""
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
@@ -120,7 +108,6 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-@register_jitable
 def J_inv_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Time derivative of J(eta)^-1 along eta_dot = J(eta) nu.
 
