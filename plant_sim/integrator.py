@@ -37,6 +37,8 @@ from numba import njit
 from auv.vehicle.dynamics import RHO_AIR_OVER_WATER, wave_heave_damping
 from auv.vehicle.model import VehicleModel
 
+from .jit import BackgroundKernel
+
 # P layout: M_inv(36) M_RB(36) M_A(36) D_derivs(36) WB(1) rW(3) ideal(1) f_min f_max T_lag(3) n_thr(1)
 #           surface: d(1) W(1) B(1) r_g W(3) r_b B(3) rho_air/rho_water(1) d_w0(1), then B_T(6*n),
 #           then the battery: has_battery(1) hotel(1) 1/f_max(1) 1/|f_min|(1) P_max(n)
@@ -376,18 +378,24 @@ def _plant_step(x0, u, b0, V_c, noise, row, gm, P, h, deriv_only, nsteps):
     return Y
 
 
+# What Python calls: the compiled _plant_step, or on a cold numba cache its interpreted code
+# while a child process compiles it (plant_sim/jit.py; the same rows bit for bit). One per
+# process, as the dispatcher itself.
+plant_kernel = BackgroundKernel(_plant_step, __name__, _deriv=_deriv)
+
+
 def plant_step(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray, noise: np.ndarray,
                row: int, gm: np.ndarray, P: np.ndarray, h: float) -> np.ndarray:
     """One plant step of length h (see _plant_step): the output row
     [x_new | euler(x_new) | tau | b_new | status | load power]; the Plant calls the kernel."""
-    return _plant_step(x, u, b, V_c, noise, row, gm, P, h, False, 1)[0]
+    return plant_kernel(x, u, b, V_c, noise, row, gm, P, h, False, 1)[0]
 
 
 def plant_deriv(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray,
                 P: np.ndarray) -> np.ndarray:
     """x_dot of the plant state at x with u, b and V_c held (the kernel's first RK4 stage)."""
     x = np.ascontiguousarray(x, dtype=float)
-    y = _plant_step(x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(b, dtype=float),
+    y = plant_kernel(x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(b, dtype=float),
                     np.ascontiguousarray(V_c, dtype=float), _NO_NOISE, 0, _NO_GM, P, 0.0, True, 1)[0]
     if y[x.shape[0] + 15] == STATUS_BAD_COMMAND:
         raise ValueError("command contains NaN or inf")
@@ -403,7 +411,7 @@ def rk4_step(x: np.ndarray, h: float, u: np.ndarray, b: np.ndarray, V_c: np.ndar
     """One classical RK4 step of length h of the bare state (``plant_step`` without the bias
     and battery steps); the quaternion is renormalised afterwards. A non-finite command is a
     ValueError."""
-    y = _plant_step(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
+    y = plant_kernel(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
                     np.ascontiguousarray(b, dtype=float), np.ascontiguousarray(V_c, dtype=float),
                     _NO_NOISE, 0, _NO_GM, P, float(h), False, 1)[0]
     if y[x.shape[0] + 15] == STATUS_BAD_COMMAND:

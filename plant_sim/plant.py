@@ -32,7 +32,7 @@ from auv.vehicle.messages import PlantState
 from auv.vehicle.model import VehicleModel
 
 from .current import CurrentConfig, OceanCurrent
-from .integrator import (STATUS_BAD_COMMAND, STATUS_OK, _NO_GM, _NO_NOISE, _plant_step,
+from .integrator import (STATUS_BAD_COMMAND, STATUS_OK, _NO_GM, _NO_NOISE, plant_kernel,
                          applied_tau, pack_params)
 
 
@@ -149,7 +149,7 @@ class Plant:
             self._P = pack_params(self.model, self.ideal, bat)
             self._P_battery = bat
         x = self._x
-        Y = _plant_step(x, u, gm.b, cur.velocity_ned, noise, k, coefs, self._P, self.dt, False, n)
+        Y = plant_kernel(x, u, gm.b, cur.velocity_ned, noise, k, coefs, self._P, self.dt, False, n)
         nx = x.size
         nb = gm.b.size
         m = Y.shape[0]

@@ -45,6 +45,7 @@ from auv.vehicle.messages import ThrusterCommand
 
 from .build import build_plant                  # scenario -> Plant (same as the batch run)
 from .events import TOL as EVENT_TOL, EventError, EventSchedule
+from .integrator import plant_kernel
 from .plant import Plant, PlantDiverged
 from .simulate import SensorSuite, control_steps
 
@@ -103,10 +104,14 @@ class PlantProcess:
         return (time.monotonic() - self.t0 if self.t0 is not None else 0.0) + 0.05
 
     def _warm_up(self) -> None:
-        """Load/compile the numba kernels before the run (not counted as a stall)."""
+        """Load the compiled kernel before the run (not counted as a stall). On a cold numba
+        cache its first call starts the background compile (plant_sim/jit.py): lockstep steps
+        with the interpreted kernel meanwhile, a realtime clock waits for the compiled one."""
         p = build_plant(self.sc)
         p.step(np.zeros(p.n_u))
         _ = p.state
+        if self.pa.clock != "lockstep":
+            plant_kernel.wait()
 
     def _record(self) -> None:
         p = self.plant

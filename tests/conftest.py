@@ -131,6 +131,23 @@ def pytest_configure(config) -> None:
     # puts the long files with few tests last
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
+    if not hasattr(config, "workerinput"):          # once, in the controller (or a plain run)
+        warm_plant_kernel()
+
+
+def warm_plant_kernel() -> None:
+    """Compile the plant kernel into numba's cache before any test (about 13 s on a fresh
+    clone, 1-2 s when it is there already): otherwise on a cold cache every process of the
+    first tests would interpret it while its own child compiles it (plant_sim/jit.py), and
+    tests/test_plant_jit.py tests that path on a cache of its own."""
+    import os
+    import subprocess
+    import sys
+    subprocess.run([sys.executable, "-c", "import numpy as np; from plant_sim import Plant; "
+                    "from auv.vehicle.model import VehicleModel, load_vehicle; "
+                    f"Plant(VehicleModel(load_vehicle({str(MARES)!r}))).step(np.zeros(4))"],
+                   env={**os.environ, "AUV_JIT": "wait"}, check=True, timeout=600,
+                   cwd=str(ROOT))
 
 
 def pytest_collection_modifyitems(items) -> None:

@@ -1,0 +1,190 @@
+"""The plant's compiled kernel on a cold numba cache: step at once, compile in the background.
+
+numba compiles ``integrator._plant_step`` (with ``_deriv``) in about 13 s on the 2-core
+machine when its cache is empty (``__pycache__`` next to the sources, or NUMBA_CACHE_DIR):
+the first run after an install, or after an upgrade of numba. Instead of waiting for it,
+
+- the plant steps with the kernel's own Python code (the function numba compiles, run by the
+  interpreter on the same float64 values, with the same operations in the same order: the same
+  rows bit for bit, ``tests/test_plant_jit.py``; about 50x slower per step);
+- a child process (``python -m plant_sim.jit``, given the call's numba signature) compiles
+  the kernel into the cache;
+- when it is done, the compiled kernel is loaded from the cache and used from the next call
+  on. A warm cache is loaded at the first call, as before.
+
+So a run is the same whenever the switch happens, and the first step comes after the imports,
+not after the compile. ``wait()`` blocks until the compiled kernel is in use (the realtime
+plant calls it before its clock starts: the interpreted step is too slow for a deadline). At
+exit a process waits for its child, so the cache it started is written and no child outlives
+it. One difference: the compiled kernel raises ZeroDivisionError on a float division by zero
+(numba's Python error model) where the interpreted one gives inf or NaN; the plant divides
+only by the quaternion norm and the thruster time constant, neither 0 in a run.
+
+``AUV_JIT``: ``background`` (default), ``wait`` (compile in the process, before the first
+step), ``python`` (never compile: the interpreted kernel only, for tests).
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from typing import Any, Callable
+
+import numpy as np
+
+MODES = ("background", "wait", "python")
+_WAIT_AT_EXIT_S = 300.0
+
+
+def mode() -> str:
+    m = os.environ.get("AUV_JIT", "background")
+    if m not in MODES:
+        raise ValueError(f"AUV_JIT must be one of {', '.join(MODES)}, got {m!r}")
+    return m
+
+
+def interpreted(disp: Any, **callees: Any) -> Callable:
+    """The Python function numba compiles in ``disp``, with the compiled functions it calls
+    (``callees``: name -> dispatcher) replaced by their own Python functions, so that calling
+    it compiles nothing."""
+    py = disp.py_func
+    g = dict(py.__globals__)
+    g.update({name: c.py_func for name, c in callees.items()})
+    f = types.FunctionType(py.__code__, g, py.__name__ + "_interpreted", py.__defaults__)
+
+    def call(*args):
+        with np.errstate(all="ignore"):                  # as compiled code: no warnings
+            return f(*args)
+    return call
+
+
+def _signature(disp: Any, args: tuple) -> tuple:
+    return tuple(disp.typeof_pyval(a) for a in args)
+
+
+def _load_cached(disp: Any, sig: tuple) -> bool:
+    """Load the compiled kernel for ``sig`` from numba's cache into ``disp``, as
+    ``Dispatcher.compile`` does before it compiles (numba 0.6x: its cache-hit branch); False
+    when the cache does not have it (or cannot be read: then the caller compiles)."""
+    if disp.overloads.get(sig) is not None:
+        return True
+    try:
+        cres = disp._cache.load_overload(sig, disp.targetctx)
+        if cres is None:
+            return False
+        disp._cache_hits[sig] += 1
+        if not cres.objectmode:
+            disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+        disp.add_overload(cres)
+        return True
+    except Exception:                                    # an unreadable cache: compile
+        return False
+
+
+class BackgroundKernel:
+    """A compiled function (numba dispatcher ``disp`` with ``cache=True``) called as
+    ``kernel(*args)``: compiled when its cache is warm, else interpreted while a child process
+    compiles it (see the module doc). One per kernel and process: the dispatcher and its
+    cache are the process's anyway."""
+
+    def __init__(self, disp: Any, module: str, **callees: Any) -> None:
+        self.disp = disp
+        self.module = module                              # imported by the child
+        self.callees = callees
+        self.fast: Callable | None = None                 # the compiled kernel, once in use
+        self._py: Callable | None = None
+        self._child: subprocess.Popen | None = None
+        self._log: Any = None
+        self._sig: tuple | None = None
+        self.switched_at: float | None = None             # s after the first call (None: never)
+        self._t0 = 0.0
+
+    def __call__(self, *args):
+        f = self.fast
+        if f is not None:
+            return f(*args)
+        return self._slow(args)
+
+    def _slow(self, args: tuple):
+        if self._py is None:                              # the first call
+            self._t0 = time.perf_counter()
+            m = mode()
+            if not hasattr(self.disp, "py_func"):         # NUMBA_DISABLE_JIT: a plain function
+                self.fast = self.disp
+                return self.disp(*args)
+            self._py = interpreted(self.disp, **self.callees)
+            if m == "python":
+                return self._py(*args)
+            self._sig = _signature(self.disp, args)
+            if m == "wait" or _load_cached(self.disp, self._sig) or not self._start(self._sig):
+                return self._use_compiled(args)
+        if self._child is not None and self._child.poll() is not None:
+            return self._use_compiled(args)
+        return self._py(*args)
+
+    def _start(self, sig: tuple) -> bool:
+        """The child that compiles ``sig`` into the cache; False if it could not start."""
+        try:
+            self._log = tempfile.TemporaryFile()
+            self._child = subprocess.Popen(
+                [sys.executable, "-m", "plant_sim.jit", self.module, self.disp.py_func.__name__],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log)
+            self._child.stdin.write(pickle.dumps(sig))
+            self._child.stdin.close()
+        except OSError:
+            self._child = None
+            return False
+        atexit.register(self._reap)
+        return True
+
+    def _use_compiled(self, args: tuple):
+        """From now on the compiled kernel: loaded from the cache the child wrote (compiled
+        here if the child failed, or if there was none)."""
+        self.fast = self.disp
+        self.switched_at = time.perf_counter() - self._t0
+        if self._child is not None and self._child.returncode not in (None, 0):
+            self._log.seek(0)
+            tail = self._log.read().decode(errors="replace").strip().splitlines()[-1:]
+            print(f"plant kernel: the background compile failed ({' '.join(tail)}); "
+                  "compiling here", file=sys.stderr)
+        return self.disp(*args)
+
+    def wait(self) -> None:
+        """Block until the compiled kernel is the one in use (after at least one call)."""
+        if self.fast is None and self._child is not None:
+            self._child.wait()
+            self.fast = self.disp
+            self.switched_at = time.perf_counter() - self._t0
+        if self.fast is None and self._py is not None and mode() != "python":
+            self.fast = self.disp
+
+    def _reap(self) -> None:
+        """At exit: let the child finish the cache (bounded), so that none outlives us."""
+        c = self._child
+        if c is None or c.poll() is not None:
+            return
+        try:
+            c.wait(timeout=_WAIT_AT_EXIT_S)
+        except subprocess.TimeoutExpired:
+            c.kill()
+            c.wait()
+
+
+def _compile_main(argv: list[str]) -> int:
+    """``python -m plant_sim.jit MODULE FUNCTION``: compile MODULE.FUNCTION for the pickled
+    numba signature on stdin into numba's cache."""
+    import importlib
+    module, name = argv
+    disp = getattr(importlib.import_module(module), name)
+    sig = pickle.loads(sys.stdin.buffer.read())
+    disp.compile(sig)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_compile_main(sys.argv[1:]))

@@ -1,0 +1,113 @@
+"""The plant kernel on a cold numba cache (plant_sim/jit.py): the interpreted kernel gives
+the compiled kernel's rows bit for bit, and a cold start steps at once while a child process
+compiles, switches to the compiled kernel, and leaves the cache written and no child behind.
+The timings are printed by benchmarks/bench_cold_start.py; here only their order is asserted
+(the first step comes before the compile is done)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDER = ROOT / "tests" / "plant_record.py"
+N_STEPS = 600                 # the surface case reaches the surface band (z < d / 2) by then
+
+
+def _record(tmp: Path, mode: str) -> dict[str, np.ndarray]:
+    out = tmp / f"{mode}.npz"
+    subprocess.run([sys.executable, str(RECORDER), str(ROOT), str(out), str(N_STEPS)], check=True,
+                   timeout=600, cwd=str(ROOT), env={**os.environ, "AUV_JIT": mode})
+    with np.load(out) as d:
+        return {k: d[k] for k in d.files}
+
+
+def test_the_interpreted_kernel_gives_the_compiled_rows_bit_for_bit(tmp_path):
+    """Every run of the plant's recorder (deep with a clamped current bias and the battery,
+    breaching and floating, no thruster lag, the ideal actuator, a thruster failure and a
+    current change, simulate() with the sensors): the same arrays, bit for bit."""
+    compiled, interpreted = _record(tmp_path, "wait"), _record(tmp_path, "python")
+    assert set(compiled) == set(interpreted) and len(compiled) > 40
+    differ = [k for k in compiled if not np.array_equal(compiled[k], interpreted[k], equal_nan=True)]
+    assert differ == []
+    assert interpreted["surface.x"][:, 2].min() < 0.05             # the surface form of eq 2.15 ran
+
+
+COLD = r"""
+import json, sys, time
+import numpy as np
+from plant_sim import CurrentConfig, Plant
+from plant_sim.integrator import plant_kernel
+from auv.vehicle.model import VehicleModel, load_vehicle
+cur = CurrentConfig(T=np.full(6, 60.0), B=np.array([0.5, 0.5, 0.25, 0.02, 0.0, 0.01]),
+                    b0=np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.0]), b_max=np.full(6, 5.0),
+                    velocity_ned=np.array([0.1, 0.05, 0.0]))
+p = Plant(VehicleModel(load_vehicle(sys.argv[1] + "/configs/vehicles/mares.yaml")), current=cur, seed=3)
+p.reset(position=(0.0, 0.0, 0.4))
+rng = np.random.default_rng(1)
+X, child_busy, k = [], [], 0
+n_after = int(sys.argv[2])
+while True:
+    u = rng.normal(0.0, 20.0, 4)
+    Y = p.advance(u, 4)
+    X.append(Y[:, :p.x.size].copy())
+    if k == 0:
+        child_busy.append(plant_kernel._child is not None and plant_kernel._child.poll() is None)
+    k += 1
+    if plant_kernel.fast is not None:
+        n_after -= 1
+        if n_after < 0:
+            break
+    elif k > 200000:
+        break
+np.save(sys.argv[3], np.concatenate(X))
+print(json.dumps({"calls": k, "switched": plant_kernel.fast is not None,
+                  "child_busy_at_first_step": child_busy[0],
+                  "child_pid": plant_kernel._child.pid if plant_kernel._child else None,
+                  "switched_after_s": plant_kernel.switched_at}))
+"""
+
+
+@pytest.fixture
+def cold_cache(tmp_path):
+    d = tmp_path / "numba_cache"
+    d.mkdir()
+    return d
+
+
+def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path, cold_cache):
+    """Empty NUMBA_CACHE_DIR: the first advance returns while the child still compiles; the
+    compiled kernel takes over; the rows across the switch are those of a run with the
+    compiled kernel from the start; the cache is written; the child is gone at exit."""
+    import psutil
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cold_cache)}
+    r = subprocess.run([sys.executable, "-c", COLD, str(ROOT), "50", str(tmp_path / "bg.npy")],
+                       env={**env, "AUV_JIT": "background"}, capture_output=True, text=True,
+                       timeout=600, cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    bg = json.loads(r.stdout.strip().splitlines()[-1])
+    assert bg["child_busy_at_first_step"] and bg["switched"] and bg["switched_after_s"] > 0
+    assert bg["calls"] > 51                         # interpreted steps, then 51 compiled calls
+    assert not psutil.pid_exists(bg["child_pid"]) or \
+        psutil.Process(bg["child_pid"]).status() == psutil.STATUS_ZOMBIE
+    assert any(cold_cache.rglob("*.nbi")) and any(cold_cache.rglob("*.nbc"))
+    # the same run, compiled from the first call (the cache is warm now): the same rows
+    r = subprocess.run([sys.executable, "-c", COLD, str(ROOT), str(bg["calls"] - 1),
+                        str(tmp_path / "warm.npy")], env={**env, "AUV_JIT": "wait"},
+                       capture_output=True, text=True, timeout=600, cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    warm = json.loads(r.stdout.strip().splitlines()[-1])
+    assert warm["calls"] == bg["calls"] and warm["child_pid"] is None
+    assert np.array_equal(np.load(tmp_path / "bg.npy"), np.load(tmp_path / "warm.npy"))
+
+
+def test_a_bad_mode_is_a_clear_error(monkeypatch):
+    from plant_sim import jit
+    monkeypatch.setenv("AUV_JIT", "sometimes")
+    with pytest.raises(ValueError, match="AUV_JIT must be one of background, wait, python"):
+        jit.mode()
