@@ -25,7 +25,9 @@ _VEHICLE = Path(__file__).resolve().parents[3] / "configs" / "vehicles" / "mares
 
 def warm_numba() -> float:
     """Import the integrator (loads numba's on-disk cache or compiles) and run a few plant
-    steps, so that runs on this process do not pay for it. Returns the seconds it took."""
+    steps, so that runs on this process do not pay for it: on a cold cache it waits for the
+    compiled kernel (plant_sim/jit.py), as a worker's runs would rather not be interpreted.
+    Returns the seconds it took."""
     t0 = time.perf_counter()
     from plant_sim.plant import Plant
     from auv.vehicle.model import VehicleModel, load_vehicle
@@ -34,6 +36,8 @@ def warm_numba() -> float:
     plant.reset()
     for _ in range(5):
         plant.step(np.zeros(plant.n_u))
+    from plant_sim.integrator import plant_kernel
+    plant_kernel.wait()
     return time.perf_counter() - t0
 
 
