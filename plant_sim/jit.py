@@ -101,7 +101,7 @@ class BackgroundKernel:
         self._child: subprocess.Popen | None = None
         self._log: Any = None
         self._sig: tuple | None = None
-        self.switched_at: float | None = None             # s after the first call (None: never)
+        self.switched_at: float | None = None   # s from the first call until the compiled one is in use
         self._t0 = 0.0
 
     def __call__(self, *args):
@@ -146,13 +146,14 @@ class BackgroundKernel:
         """From now on the compiled kernel: loaded from the cache the child wrote (compiled
         here if the child failed, or if there was none)."""
         self.fast = self.disp
-        self.switched_at = time.perf_counter() - self._t0
         if self._child is not None and self._child.returncode not in (None, 0):
             self._log.seek(0)
             tail = self._log.read().decode(errors="replace").strip().splitlines()[-1:]
             print(f"plant kernel: the background compile failed ({' '.join(tail)}); "
                   "compiling here", file=sys.stderr)
-        return self.disp(*args)
+        y = self.disp(*args)
+        self.switched_at = time.perf_counter() - self._t0      # loaded (or compiled) and run
+        return y
 
     def wait(self) -> None:
         """Block until the compiled kernel is the one in use (after at least one call)."""
