@@ -126,6 +126,42 @@ def test_the_compiled_kalman_update_is_the_joseph_form(m):
     assert np.array_equal(x2, x) and np.array_equal(P2, P)
 
 
+@pytest.mark.parametrize("gyro", [True, False])
+def test_the_lyapunov_scalar_substep_is_the_model(mares, gyro):
+    """One forward-Euler sub-step of the Lyapunov observer's prediction against the model's
+    own eq 2.15 (``VehicleModel.nu_dot`` with the bias force J^T b) and J(eta) nu, plus the
+    attitude and rate injections of a fresh INS sample (none for one 0.6 s old)."""
+    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+    rng = np.random.default_rng(16)
+    gains = LyapunovGains()
+    worst = 0.0
+    for trial in range(30):
+        eta, nu = _random_state(rng)
+        tau = rng.normal(size=6) * [5, 5, 5, 0.5, 0.5, 0.5]
+        b = rng.normal(size=6) * [2, 2, 1, 0, 0, 0] if trial % 3 else rng.normal(size=6) * [2, 2, 1, 0.1, 0.1, 0.1]
+        obs = LyapunovObserver(mares, gains, eta, nu, t0=1.0, use_gyro=gyro)
+        obs.b = b.copy()
+        fresh = trial % 4 != 0
+        ins = InsSample(1.0 if fresh else 0.4, 1.0, eta[3:] + rng.normal(size=3) * 0.05,
+                        nu[3:] + rng.normal(size=3) * 0.05, nu[:3], np.zeros(3))
+        obs._ins = ins
+        h = 0.013
+        obs._advance(1.0 + h, tau)
+        eta_dot = J(eta) @ nu
+        nu_dot = mares.nu_dot(eta, nu, tau, b)
+        if fresh:
+            eta_dot[3:] += gains.att_rate * wrap_angle(ins.euler - eta[3:])
+            if gyro:
+                nu_dot[3:] += gains.rate_rate * (ins.omega - nu[3:])
+        eta_ref = eta + h * eta_dot
+        eta_ref[3:] = wrap_angle(eta_ref[3:])
+        scale = 1.0 + np.abs(np.r_[eta, nu, b]).max()
+        err = np.r_[obs.eta - eta_ref, obs.nu - (nu + h * nu_dot), obs.b - (b - h * b / gains.bias_T)]
+        worst = max(worst, np.abs(err).max() / scale)
+    assert obs.t == pytest.approx(1.0 + h, abs=1e-15)
+    assert worst < 1e-13
+
+
 def test_the_lyapunov_transition_is_expm():
     for m, T, s in [(32.0, 100.0, 0.3), (75.0, 100.0, 2.5), (41.0, 10.0, 7.0)]:
         assert np.allclose(chain_transition(m, T, s), chain_matrices(m, T, s)[0], rtol=1e-12, atol=1e-14)
