@@ -6,7 +6,8 @@ the first run after an install, or after an upgrade of numba. Instead of waiting
 
 - the plant steps with the kernel's own Python code (the function numba compiles, run by the
   interpreter on the same float64 values, with the same operations in the same order: the same
-  rows bit for bit, ``tests/test_plant_jit.py``; about 50x slower per step);
+  rows bit for bit, ``tests/test_plant_jit.py``; 7.6 ms for a tick's 4 steps on the 2-core
+  machine, about 100x the compiled kernel, so a run goes at about 2.6x real time meanwhile);
 - a child process (``python -m plant_sim.jit``, given the call's numba signature) compiles
   the kernel into the cache;
 - when it is done, the compiled kernel is loaded from the cache and used from the next call
@@ -131,9 +132,12 @@ class BackgroundKernel:
         """The child that compiles ``sig`` into the cache; False if it could not start."""
         try:
             self._log = tempfile.TemporaryFile()
+            # the child imports the code this process runs (its sys.path), so that it
+            # compiles the same source file into the cache this process reads
+            env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
             self._child = subprocess.Popen(
                 [sys.executable, "-m", "plant_sim.jit", self.module, self.disp.py_func.__name__],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log)
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log, env=env)
             self._child.stdin.write(pickle.dumps(sig))
             self._child.stdin.close()
         except OSError:
