@@ -2,7 +2,7 @@
 SafeController), per call of the guidance stages, LOS and allocation, and per control tick of
 guidance + law + allocation; old code vs new in the same invocation, and the wall time of the
 800 s full-space scenario (ch5_spiral) in-process. Target (issue 15): every controller step
-<= 15 us on the machine the target was set on (about 3x faster than the 2-core machine).
+<= 15 us, on this 2-core machine (where the issue measured 12-66 us).
 Prints figures only.
 
     python benchmarks/bench_controllers.py                      # old = /tmp/wt_head if present

@@ -1,8 +1,8 @@
 """Observer benchmark: microseconds of CPU per update() (one 50 Hz step with an INS sample, a
 depth sample every 5th step and a beacon fix every 50th) for each observer, this checkout's
 code against an old copy measured in a subprocess in the same invocation, and their ratio.
-Target (issue 15): <= 25 us per update on the reference machine (this 2-core machine is about
-3x slower). Each figure is the minimum over ``--repeats`` runs of ``--n`` updates
+Target (issue 15): <= 25 us per update, on this 2-core machine (where the issue measured
+42-99 us). Each figure is the minimum over ``--repeats`` runs of ``--n`` updates
 (``time.process_time``). Prints figures only.
 
     python benchmarks/bench_observers.py                       # old = commit 625a81c (git archive)

@@ -168,7 +168,7 @@ def test_the_lyapunov_transition_is_expm():
 
 
 def test_an_update_is_cheap(mares):
-    """A generous bound (the issue's target is 25 us on the reference machine; the figures are in
+    """A generous bound (the target is 25 us on this machine; the figures are in
     benchmarks/bench_observers.py): the fused observer and the EKF under 1 ms of CPU per update."""
     eta0 = np.array([0.0, 0, 5, 0, 0, 0])
     makers = {"fused": lambda: FusedObserver(PCHObserver(mares, PCHObserverGains(), eta0)),
