@@ -30,7 +30,7 @@ from auv.vehicle.config import ConfigError, load_yaml
 from auv.vehicle.geo import ned_to_geodetic
 from autopilot.guidance.factory import FORM_DEFAULT
 from auv.vehicle.mission import (DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, NAV_LOITER_TIME, NAV_WAYPOINT,
-                             MissionItem, Origin)
+                             DEFAULT_ORIGIN, MissionItem, Origin)
 
 from auv.batch.check import check_scenario
 
@@ -41,8 +41,6 @@ from .launcher import DEFAULT_OBSERVER, Children, _raise_interrupt, collect, fre
 
 if TYPE_CHECKING:
     from auv.scenario import Scenario
-
-DEFAULT_ORIGIN = Origin(41.1780, -8.5980, 0.0)
 
 
 def free_udp_port() -> int:

@@ -7,11 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from auv.scenario import Scenario
-from auv.vehicle.mission import Origin
+from auv.vehicle.mission import DEFAULT_ORIGIN, Origin
 
 from .recorder import Recorder, VehicleGeometry
-
-DEFAULT_ORIGIN = Origin(41.1780, -8.5980, 0.0)     # as auv.hil.run's: the harbour of the missions
 
 
 def run_info(sc: Scenario, source: str, **extra) -> dict:

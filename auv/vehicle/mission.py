@@ -47,3 +47,7 @@ class Origin:
     lat: float                # deg
     lon: float                # deg
     alt: float = 0.0          # m (the sea surface)
+
+
+# the harbour of the shipped missions (Leixoes): the origin of a run that names none
+DEFAULT_ORIGIN = Origin(41.1780, -8.5980, 0.0)
