@@ -101,7 +101,6 @@ class BackgroundKernel:
         self._py: Callable | None = None
         self._child: subprocess.Popen | None = None
         self._log: Any = None
-        self._sig: tuple | None = None
         self.switched_at: float | None = None   # s from the first call until the compiled one is in use
         self._t0 = 0.0
 
@@ -121,8 +120,8 @@ class BackgroundKernel:
             self._py = interpreted(self.disp, **self.callees)
             if m == "python":
                 return self._py(*args)
-            self._sig = _signature(self.disp, args)
-            if m == "wait" or _load_cached(self.disp, self._sig) or not self._start(self._sig):
+            sig = _signature(self.disp, args)
+            if m == "wait" or _load_cached(self.disp, sig) or not self._start(sig):
                 return self._use_compiled(args)
         if self._child is not None and self._child.poll() is not None:
             return self._use_compiled(args)

@@ -185,14 +185,13 @@ class Plant:
         return [_truth(t, y, nx, y[nx + 9:nx + 9 + nb])
                 for t, y in zip(self.times(Y.shape[0]).tolist(), Y.copy())]
 
-    def truth_rows(self, Y: np.ndarray, t: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def truth_rows(self, Y: np.ndarray) -> dict[str, np.ndarray]:
         """The truth after each of the last steps as columns of their rows (``advance``'s Y,
-        or several of them stacked, which the caller owns): t (m,) (default: the times of
-        the last m steps) and the (m, k) fields of ``PlantState``; row j is what
-        ``states(Y)[j]`` holds."""
+        or several of them stacked, which the caller owns): t (m,), the times of the last m
+        steps, and the (m, k) fields of ``PlantState``; row j is what ``states(Y)[j]`` holds."""
         nx = self._x.size
         nb = self.current.b.size
-        return {"t": self.times(Y.shape[0]) if t is None else t,
+        return {"t": self.times(Y.shape[0]),
                 "position": Y[:, 0:3], "quaternion": Y[:, 3:7],
                 "euler": Y[:, nx:nx + 3], "nu": Y[:, 7:13], "thrust": Y[:, 13:nx],
                 "tau": Y[:, nx + 3:nx + 9], "b": Y[:, nx + 9:nx + 9 + nb]}

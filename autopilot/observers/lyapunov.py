@@ -256,9 +256,9 @@ class LyapunovObserver(FixBookkeeping):
             b1 = M4[0] * u + M4[1] * v + M4[2] * w + M4[3] * p + M4[4] * q + M4[5] * r
             b2 = M5[0] * u + M5[1] * v + M5[2] * w + M5[3] * p + M5[4] * q + M5[5] * r
             w0, w1, w2, w3, w4, w5 = abs(u) * u, abs(v) * v, abs(w) * w, abs(p) * p, abs(q) * q, abs(r) * r
-            ng, ctsf, ctcf = -R6, R7, R8                      # sin(theta), cos(theta) sin/cos(phi)
+            ctsf, ctcf = R7, R8                               # g(eta), eq 5.5: r3 = J1's last row
             f0 = (t0 - (q * a2 - r * a1)
-                  + (D0[0] * w0 + D0[1] * w1 + D0[2] * w2 + D0[3] * w3 + D0[4] * w4 + D0[5] * w5) - WB * ng)
+                  + (D0[0] * w0 + D0[1] * w1 + D0[2] * w2 + D0[3] * w3 + D0[4] * w4 + D0[5] * w5) - WB * st)
             f1 = (t1 - (r * a0 - p * a2)
                   + (D1[0] * w0 + D1[1] * w1 + D1[2] * w2 + D1[3] * w3 + D1[4] * w4 + D1[5] * w5) + WB * ctsf)
             f2 = (t2 - (p * a1 - q * a0)
@@ -268,10 +268,10 @@ class LyapunovObserver(FixBookkeeping):
                   - (-yw * ctcf + zw * ctsf))
             f4 = (t4 - (w * a0 - u * a2 + r * b0 - p * b2)
                   + (D4[0] * w0 + D4[1] * w1 + D4[2] * w2 + D4[3] * w3 + D4[4] * w4 + D4[5] * w5)
-                  - (zw * ng + xw * ctcf))
+                  - (zw * st + xw * ctcf))
             f5 = (t5 - (u * a1 - v * a0 + p * b1 - q * b0)
                   + (D5[0] * w0 + D5[1] * w1 + D5[2] * w2 + D5[3] * w3 + D5[4] * w4 + D5[5] * w5)
-                  - (-xw * ctsf - yw * ng))
+                  - (-xw * ctsf - yw * st))
             nd0 = N0[0] * f0 + N0[1] * f1 + N0[2] * f2 + N0[3] * f3 + N0[4] * f4 + N0[5] * f5
             nd1 = N1[0] * f0 + N1[1] * f1 + N1[2] * f2 + N1[3] * f3 + N1[4] * f4 + N1[5] * f5
             nd2 = N2[0] * f0 + N2[1] * f1 + N2[2] * f2 + N2[3] * f3 + N2[4] * f4 + N2[5] * f5
