@@ -1,6 +1,6 @@
 """Cold start: how long a first run waits before its first plant step, with an empty numba
 cache (a fresh install), and how long the whole run takes, for each ``AUV_JIT`` mode
-(plant_sim/jit.py): ``background`` (the default: interpreted steps while a child compiles)
+(auv/jit.py): ``background`` (the default: interpreted steps while a child compiles)
 against ``wait`` (compile first, the behaviour before). Then the same run with the cache the
 cold run left (warm). Each run is a fresh interpreter (``python -c``) with its own empty
 NUMBA_CACHE_DIR; the clock starts at the process's creation, so the imports are counted.

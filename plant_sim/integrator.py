@@ -37,7 +37,7 @@ from numba import njit
 from auv.vehicle.dynamics import RHO_AIR_OVER_WATER, wave_heave_damping
 from auv.vehicle.model import VehicleModel
 
-from .jit import BackgroundKernel
+from auv.jit import BackgroundKernel
 
 # P layout: M_inv(36) M_RB(36) M_A(36) D_derivs(36) WB(1) rW(3) ideal(1) f_min f_max T_lag(3) n_thr(1)
 #           surface: d(1) W(1) B(1) r_g W(3) r_b B(3) rho_air/rho_water(1) d_w0(1), then B_T(6*n),
@@ -379,7 +379,7 @@ def _plant_step(x0, u, b0, V_c, noise, row, gm, P, h, deriv_only, nsteps):
 
 
 # What Python calls: the compiled _plant_step, or on a cold numba cache its interpreted code
-# while a child process compiles it (plant_sim/jit.py; the same rows bit for bit). One per
+# while a child process compiles it (auv/jit.py; the same rows bit for bit). One per
 # process, as the dispatcher itself.
 plant_kernel = BackgroundKernel(_plant_step, __name__, _deriv=_deriv)
 

@@ -105,7 +105,7 @@ class PlantProcess:
 
     def _warm_up(self) -> None:
         """Load the compiled kernel before the run (not counted as a stall). On a cold numba
-        cache its first call starts the background compile (plant_sim/jit.py): lockstep steps
+        cache its first call starts the background compile (auv/jit.py): lockstep steps
         with the interpreted kernel meanwhile, a realtime clock waits for the compiled one."""
         p = build_plant(self.sc)
         p.step(np.zeros(p.n_u))

@@ -132,20 +132,25 @@ def pytest_configure(config) -> None:
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
     if not hasattr(config, "workerinput"):          # once, in the controller (or a plain run)
-        warm_plant_kernel()
+        warm_kernels()
 
 
-def warm_plant_kernel() -> None:
-    """Compile the plant kernel into numba's cache before any test (about 13 s on a fresh
-    clone, 1-2 s when it is there already): otherwise on a cold cache every process of the
-    first tests would interpret it while its own child compiles it (plant_sim/jit.py), and
-    tests/test_plant_jit.py tests that path on a cache of its own."""
+def warm_kernels() -> None:
+    """Compile the plant kernel and the observers' predictions into numba's cache before any
+    test (about 20 s on a fresh clone, 1-2 s when they are there already): otherwise on a
+    cold cache every process of the first tests would interpret them while its own child
+    compiles them (auv/jit.py), and tests/test_plant_jit.py tests that path on a cache of its
+    own."""
     import os
     import subprocess
     import sys
     subprocess.run([sys.executable, "-c", "import numpy as np; from plant_sim import Plant; "
                     "from auv.vehicle.model import VehicleModel, load_vehicle; "
-                    f"Plant(VehicleModel(load_vehicle({str(MARES)!r}))).step(np.zeros(4))"],
+                    "from autopilot.observers.pch import PCHObserver, PCHObserverGains; "
+                    "from autopilot.observers.lyapunov import LyapunovObserver, LyapunovGains; "
+                    f"m = VehicleModel(load_vehicle({str(MARES)!r})); Plant(m).step(np.zeros(4)); "
+                    "z = np.zeros(6); PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z); "
+                    "LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)"],
                    env={**os.environ, "AUV_JIT": "wait"}, check=True, timeout=600,
                    cwd=str(ROOT))
 

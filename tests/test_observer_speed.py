@@ -188,3 +188,75 @@ def test_an_update_is_cheap(mares):
             if k > 50:                                 # compiled / warm
                 best = min(best, time.process_time() - c0)
         assert best < 1e-3, (name, best)
+
+
+_REPLAY = """
+import sys
+import numpy as np
+from autopilot.observers.fused import FusedObserver
+from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+from autopilot.observers.pch import PCHObserver, PCHObserverGains
+from auv.vehicle.messages import BeaconFix, DepthSample, InsSample
+from auv.vehicle.model import VehicleModel, load_vehicle
+
+
+def replay(mares):
+    rng = np.random.default_rng(7)
+    eta0, nu0 = np.array([0.0, 0, 5, 0.05, 0.02, 0.3]), np.array([1.0, 0.05, 0, 0, 0, 0.01])
+    makers = [lambda: FusedObserver(PCHObserver(mares, PCHObserverGains(h_max=0.007), eta0, nu0)),
+              lambda: PCHObserver(mares, PCHObserverGains(injection_sign=-1.0), eta0, nu0),
+              lambda: LyapunovObserver(mares, LyapunovGains(h_max=0.008), eta0, nu0),
+              lambda: LyapunovObserver(mares, LyapunovGains(), eta0, nu0, use_gyro=False)]
+    obs = [mk() for mk in makers]
+    rows = []
+    t = 0.0
+    for k in range(400):
+        t += 0.02
+        s = []
+        if k % 7 != 3:                       # INS dropouts: the injections switch off and on
+            s.append(InsSample(t - 0.004, t, np.array([0.02 * np.sin(t), 0.01, 0.3 + 0.02 * t])
+                               + rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.01,
+                               np.array([1.0, 0.05, 0]) + rng.normal(size=3) * 0.02,
+                               np.array([t, 0.2 * t, 5.0]) + rng.normal(size=3)))
+        if k % 5 == 0:
+            s.append(DepthSample(t - 0.01, t, 5.0 + rng.normal() * 0.05))
+        if k % 50 == 7:
+            s.append(BeaconFix(t - 0.3, t, np.array([t, 0.2 * t, 5.0]) + rng.normal(size=3), 0.5))
+        tau = np.array([4.0, 0.5 * np.sin(t), 1.0, 0, 0.2, 0.1 * np.cos(0.3 * t)])
+        for o in obs:
+            e = o.update(t, s, tau)
+            rows.append(np.r_[e.t, e.eta, e.nu])
+    return np.array(rows)
+
+
+if __name__ == "__main__":
+    np.save(sys.argv[2], replay(VehicleModel(load_vehicle(sys.argv[1]))))
+"""
+
+
+def test_the_compiled_predictions_are_the_interpreted_ones_bit_for_bit(mares, tmp_path):
+    """The PCH and Lyapunov observers' sub-steps (autopilot/observers/predict.py) compiled, and
+    run by the interpreter (AUV_JIT=python, as on a cold numba cache while the compile runs in
+    the background), give the same estimates bit for bit over 400 updates with INS dropouts,
+    depth and fixes: a run is the same whenever the compiled kernel comes in."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import MARES, ROOT
+    script = tmp_path / "replay.py"
+    script.write_text(_REPLAY)
+    subprocess.run([sys.executable, str(script), str(MARES), str(tmp_path / "py.npy")], check=True,
+                   timeout=300, cwd=str(ROOT), env={**os.environ, "AUV_JIT": "python",
+                                                    "PYTHONPATH": str(ROOT)})
+    from autopilot.observers.predict import lyapunov_advance, pch_advance
+    ns: dict = {}
+    exec(compile(_REPLAY, "replay", "exec"), ns)
+    ns["replay"](mares)
+    for kernel in (pch_advance, lyapunov_advance):
+        kernel.wait()                        # compiled from here on (in this process)
+        assert kernel.fast is kernel.disp
+    compiled = ns["replay"](mares)
+    interpreted = np.load(tmp_path / "py.npy")
+    assert compiled.shape == (1600, 13) and np.isfinite(compiled[::4]).all()   # the fused run
+    assert np.array_equal(compiled, interpreted, equal_nan=True)

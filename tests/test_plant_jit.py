@@ -1,4 +1,4 @@
-"""The plant kernel on a cold numba cache (plant_sim/jit.py): the interpreted kernel gives
+"""The plant kernel on a cold numba cache (auv/jit.py): the interpreted kernel gives
 the compiled kernel's rows bit for bit, and a cold start steps at once while a child process
 compiles, switches to the compiled kernel, and leaves the cache written and no child behind.
 The timings are printed by benchmarks/bench_cold_start.py; here only their order is asserted
@@ -107,7 +107,7 @@ def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path
 
 
 def test_a_bad_mode_is_a_clear_error(monkeypatch):
-    from plant_sim import jit
+    from auv import jit
     monkeypatch.setenv("AUV_JIT", "sometimes")
     with pytest.raises(ValueError, match="AUV_JIT must be one of background, wait, python"):
         jit.mode()

@@ -123,10 +123,11 @@ class Ledger:
         return dict(self.n)
 
     def finite_tau(self, tau: np.ndarray) -> np.ndarray:
-        """tau if every entry is finite (and remembered), else the last finite tau: the
-        remembered float64 copy itself (callers only read it)."""
-        tau = np.asarray(tau, dtype=float)
-        if all_finite(tau):
+        """tau as a float64 array of 6 if every entry is finite (a copy, remembered), else the
+        last finite tau (zeros before the first): the remembered copy itself (callers only read
+        it). A tau of another size counts as bad too."""
+        tau = np.asarray(tau, dtype=float).ravel()
+        if len(tau) == 6 and all(map(math.isfinite, tau.tolist())):
             self._tau = tau.copy()
             return self._tau
         self.n["bad_tau"] += 1

@@ -126,10 +126,9 @@ class FusedObserver:
         return out
 
     def _estimate(self, t: float) -> Estimate:
-        x = self.pch._x[:]
+        x = self.pch._x.copy()
         x[0] = self._p_dr[0] + self._shown[0]
         x[1] = self._p_dr[1] + self._shown[1]
-        x = np.array(x)
         return Estimate(t, x[:6], x[6:])
 
     def _predict(self, dt: float, G: np.ndarray) -> None:
@@ -234,9 +233,9 @@ class FusedObserver:
         else:
             others = samples
         pch = self.pch
-        p0, p1 = pch._x[0], pch._x[1]
+        p0, p1 = pch._x[:2].tolist()
         pch._step(t, others, tau)
-        xl = pch._x[:]
+        xl = pch._x.tolist()
         self._dead_reckon(t, xl[0] - p0, xl[1] - p1, xl[5], xl[6], xl[7])
         self._hist.append(pch.t, (*self._p_dr, *self._gamma))
         before = self._correction_now()

@@ -52,6 +52,7 @@ from auv.vehicle.messages import BeaconFix, DepthSample, InsSample, SensorSample
 from auv.vehicle.model import VehicleModel
 
 from .base import Estimate, FixBookkeeping, History, Ledger, all_finite
+from .predict import NO_SAMPLE, lyapunov_advance, lyapunov_constants
 
 
 def chain_matrices(m: float, T: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -131,10 +132,8 @@ class LyapunovObserver(FixBookkeeping):
         self._ins: InsSample | None = None
         self._n_gated = 0
         self._book = Ledger()
-        rows = lambda A: tuple(tuple(r) for r in np.asarray(A, dtype=float).tolist())  # noqa: E731
-        self._M_rows, self._M_inv_rows = rows(model.M), rows(model.M_inv)
-        self._D_rows = rows(model.params.D_derivs)
-        self._WB_rW = (float(model.WB), *map(float, model.rW))
+        self._c = lyapunov_constants(model, gains.att_rate, gains.rate_rate, use_gyro, gains.bias_T, gains.h_max)
+        self._no_ins = np.array([NO_SAMPLE] + [0.0] * 6)
 
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
@@ -202,105 +201,14 @@ class LyapunovObserver(FixBookkeeping):
     def _advance(self, t: float, tau: np.ndarray) -> None:
         """Forward-Euler sub-steps of at most h_max to t: eta' = J(eta) nu (+ the attitude
         injection), nu' of eq 2.15 with the bias force J^T b (+ the rate injection),
-        b' = -b / T; scalar math on floats (the same equations as ``VehicleModel.nu_dot``)."""
-        k = self.k
-        M0, M1, M2, M3, M4, M5 = self._M_rows
-        N0, N1, N2, N3, N4, N5 = self._M_inv_rows
-        D0, D1, D2, D3, D4, D5 = self._D_rows
-        WB, xw, yw, zw = self._WB_rW
-        x0, x1, x2, x3, x4, x5 = self.eta.tolist()
-        u, v, w, p, q, r = self.nu.tolist()
-        c0, c1, c2, c3, c4, c5 = self.b.tolist()
-        T0, T1, T2, T3, T4, T5 = tau.tolist()
+        b' = -b / T: one call of the compiled kernel ``predict.lyapunov_advance`` (the same
+        equations as ``VehicleModel.nu_dot``)."""
+        x = np.concatenate((self.eta, self.nu, self.b))
+        tau = tau if type(tau) is np.ndarray else np.array(tau, dtype=float)
         ins = self._ins
-        inject = ins is not None
-        if inject:
-            em0, em1, em2 = ins.euler.tolist()
-            wm0, wm1, wm2 = ins.omega.tolist()
-            t_ins = ins.t_meas
-        ar, rr, gyro, bT, h_max = k.att_rate, k.rate_rate, self.use_gyro, k.bias_T, k.h_max
-        cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
-        tt = self.t
-        while tt < t - 1e-12:
-            h = min(h_max, t - tt)
-            # _rotations: J1 (eq 2.3) and J2 (eq 2.5, corrected), the same products
-            cf, sf = cos(x3), sin(x3)
-            ct, st = cos(x4), sin(x4)
-            cp, sp = cos(x5), sin(x5)
-            tt4 = tan(x4)
-            R0, R1, R2 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-            R3, R4, R5 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-            R6, R7, R8 = -st, ct * sf, cf * ct
-            J1_, J2_, J4, J5, J7, J8 = sf * tt4, cf * tt4, cf, -sf, sf / ct, cf / ct
-            ed0 = R0 * u + R1 * v + R2 * w
-            ed1 = R3 * u + R4 * v + R5 * w
-            ed2 = R6 * u + R7 * v + R8 * w
-            ed3 = p + J1_ * q + J2_ * r
-            ed4 = J4 * q + J5 * r
-            ed5 = J7 * q + J8 * r
-            # tau + J^T b (the moment part only when b2 != 0, as VehicleModel.bias_force)
-            t0 = T0 + (R0 * c0 + R3 * c1 + R6 * c2)
-            t1 = T1 + (R1 * c0 + R4 * c1 + R7 * c2)
-            t2 = T2 + (R2 * c0 + R5 * c1 + R8 * c2)
-            t3, t4, t5 = T3, T4, T5
-            if c3 or c4 or c5:
-                t3 += c3
-                t4 += J1_ * c3 + J4 * c4 + J7 * c5
-                t5 += J2_ * c3 + J5 * c4 + J8 * c5
-            # M nu_dot = tau + J^T b - C(nu) nu - D(nu) nu - g(eta) (eq 2.15; C of eq 2.11 in its
-            # Kirchhoff form with [a; b] = M nu, D of eq 2.32, g of eq 5.5 with r3 = J1's last row)
-            a0 = M0[0] * u + M0[1] * v + M0[2] * w + M0[3] * p + M0[4] * q + M0[5] * r
-            a1 = M1[0] * u + M1[1] * v + M1[2] * w + M1[3] * p + M1[4] * q + M1[5] * r
-            a2 = M2[0] * u + M2[1] * v + M2[2] * w + M2[3] * p + M2[4] * q + M2[5] * r
-            b0 = M3[0] * u + M3[1] * v + M3[2] * w + M3[3] * p + M3[4] * q + M3[5] * r
-            b1 = M4[0] * u + M4[1] * v + M4[2] * w + M4[3] * p + M4[4] * q + M4[5] * r
-            b2 = M5[0] * u + M5[1] * v + M5[2] * w + M5[3] * p + M5[4] * q + M5[5] * r
-            w0, w1, w2, w3, w4, w5 = abs(u) * u, abs(v) * v, abs(w) * w, abs(p) * p, abs(q) * q, abs(r) * r
-            ctsf, ctcf = R7, R8                               # g(eta), eq 5.5: r3 = J1's last row
-            f0 = (t0 - (q * a2 - r * a1)
-                  + (D0[0] * w0 + D0[1] * w1 + D0[2] * w2 + D0[3] * w3 + D0[4] * w4 + D0[5] * w5) - WB * st)
-            f1 = (t1 - (r * a0 - p * a2)
-                  + (D1[0] * w0 + D1[1] * w1 + D1[2] * w2 + D1[3] * w3 + D1[4] * w4 + D1[5] * w5) + WB * ctsf)
-            f2 = (t2 - (p * a1 - q * a0)
-                  + (D2[0] * w0 + D2[1] * w1 + D2[2] * w2 + D2[3] * w3 + D2[4] * w4 + D2[5] * w5) + WB * ctcf)
-            f3 = (t3 - (v * a2 - w * a1 + q * b2 - r * b1)
-                  + (D3[0] * w0 + D3[1] * w1 + D3[2] * w2 + D3[3] * w3 + D3[4] * w4 + D3[5] * w5)
-                  - (-yw * ctcf + zw * ctsf))
-            f4 = (t4 - (w * a0 - u * a2 + r * b0 - p * b2)
-                  + (D4[0] * w0 + D4[1] * w1 + D4[2] * w2 + D4[3] * w3 + D4[4] * w4 + D4[5] * w5)
-                  - (zw * st + xw * ctcf))
-            f5 = (t5 - (u * a1 - v * a0 + p * b1 - q * b0)
-                  + (D5[0] * w0 + D5[1] * w1 + D5[2] * w2 + D5[3] * w3 + D5[4] * w4 + D5[5] * w5)
-                  - (-xw * ctsf - yw * st))
-            nd0 = N0[0] * f0 + N0[1] * f1 + N0[2] * f2 + N0[3] * f3 + N0[4] * f4 + N0[5] * f5
-            nd1 = N1[0] * f0 + N1[1] * f1 + N1[2] * f2 + N1[3] * f3 + N1[4] * f4 + N1[5] * f5
-            nd2 = N2[0] * f0 + N2[1] * f1 + N2[2] * f2 + N2[3] * f3 + N2[4] * f4 + N2[5] * f5
-            nd3 = N3[0] * f0 + N3[1] * f1 + N3[2] * f2 + N3[3] * f3 + N3[4] * f4 + N3[5] * f5
-            nd4 = N4[0] * f0 + N4[1] * f1 + N4[2] * f2 + N4[3] * f3 + N4[4] * f4 + N4[5] * f5
-            nd5 = N5[0] * f0 + N5[1] * f1 + N5[2] * f2 + N5[3] * f3 + N5[4] * f4 + N5[5] * f5
-            if inject and tt - t_ins < 0.5:                   # attitude (and rate) injection
-                d = em0 - x3
-                ed3 += ar * atan2(sin(d), cos(d))
-                d = em1 - x4
-                ed4 += ar * atan2(sin(d), cos(d))
-                d = em2 - x5
-                ed5 += ar * atan2(sin(d), cos(d))
-                if gyro:
-                    nd3 += rr * (wm0 - p)
-                    nd4 += rr * (wm1 - q)
-                    nd5 += rr * (wm2 - r)
-            x0, x1, x2 = x0 + h * ed0, x1 + h * ed1, x2 + h * ed2
-            d = x3 + h * ed3
-            x3 = atan2(sin(d), cos(d))
-            d = x4 + h * ed4
-            x4 = atan2(sin(d), cos(d))
-            d = x5 + h * ed5
-            x5 = atan2(sin(d), cos(d))
-            u, v, w = u + h * nd0, v + h * nd1, w + h * nd2
-            p, q, r = p + h * nd3, q + h * nd4, r + h * nd5
-            c0, c1, c2 = c0 - h * c0 / bT, c1 - h * c1 / bT, c2 - h * c2 / bT
-            c3, c4, c5 = c3 - h * c3 / bT, c4 - h * c4 / bT, c5 - h * c5 / bT
-            tt += h
-        self.t = tt
-        eta, nu, b = [x0, x1, x2, x3, x4, x5], [u, v, w, p, q, r], [c0, c1, c2, c3, c4, c5]
-        self.eta, self.nu, self.b = np.array(eta), np.array(nu), np.array(b)
+        if ins is None:
+            ins_m = self._no_ins
+        else:
+            ins_m = np.array((ins.t_meas, *ins.euler.tolist(), *ins.omega.tolist()), dtype=float)
+        self.t = float(lyapunov_advance(x, self.t, float(t), tau, self._c, ins_m))
+        self.eta, self.nu, self.b = x[:6], x[6:12], x[12:]

@@ -26,7 +26,7 @@ _VEHICLE = Path(__file__).resolve().parents[3] / "configs" / "vehicles" / "mares
 def warm_numba() -> float:
     """Import the integrator (loads numba's on-disk cache or compiles) and run a few plant
     steps, so that runs on this process do not pay for it: on a cold cache it waits for the
-    compiled kernel (plant_sim/jit.py), as a worker's runs would rather not be interpreted.
+    compiled kernel (auv/jit.py), as a worker's runs would rather not be interpreted.
     Returns the seconds it took."""
     t0 = time.perf_counter()
     from plant_sim.plant import Plant

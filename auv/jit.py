@@ -1,14 +1,15 @@
-"""The plant's compiled kernel on a cold numba cache: step at once, compile in the background.
+"""Compiled kernels on a cold numba cache: run at once, compile in the background.
 
-numba compiles ``integrator._plant_step`` (with ``_deriv``) in about 13 s on the 2-core
-machine when its cache is empty (``__pycache__`` next to the sources, or NUMBA_CACHE_DIR):
-the first run after an install, or after an upgrade of numba. Instead of waiting for it,
+numba compiles the plant's kernel (``plant_sim.integrator._plant_step`` with ``_deriv``) in
+about 13 s on the 2-core machine when its cache is empty (``__pycache__`` next to the sources,
+or NUMBA_CACHE_DIR), and the observers' predictions (``autopilot.observers.predict``) in 2-4 s
+each: the first run after an install, or after an upgrade of numba. Instead of waiting,
 
-- the plant steps with the kernel's own Python code (the function numba compiles, run by the
+- the caller runs the kernel's own Python code (the function numba compiles, run by the
   interpreter on the same float64 values, with the same operations in the same order: the same
   rows bit for bit, ``tests/test_plant_jit.py``; 7.6 ms for a tick's 4 steps on the 2-core
   machine, about 100x the compiled kernel, so a run goes at about 2.6x real time meanwhile);
-- a child process (``python -m plant_sim.jit``, given the call's numba signature) compiles
+- a child process (``python -m auv.jit``, given the call's numba signature) compiles
   the kernel into the cache;
 - when it is done, the compiled kernel is loaded from the cache and used from the next call
   on. A warm cache is loaded at the first call, as before.
@@ -135,7 +136,7 @@ class BackgroundKernel:
             # compiles the same source file into the cache this process reads
             env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
             self._child = subprocess.Popen(
-                [sys.executable, "-m", "plant_sim.jit", self.module, self.disp.py_func.__name__],
+                [sys.executable, "-m", "auv.jit", self.module, self.disp.py_func.__name__],
                 stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log, env=env)
             self._child.stdin.write(pickle.dumps(sig))
             self._child.stdin.close()
@@ -152,7 +153,7 @@ class BackgroundKernel:
         if self._child is not None and self._child.returncode not in (None, 0):
             self._log.seek(0)
             tail = self._log.read().decode(errors="replace").strip().splitlines()[-1:]
-            print(f"plant kernel: the background compile failed ({' '.join(tail)}); "
+            print(f"{self.disp.py_func.__name__}: the background compile failed ({' '.join(tail)}); "
                   "compiling here", file=sys.stderr)
         y = self.disp(*args)
         self.switched_at = time.perf_counter() - self._t0      # loaded (or compiled) and run
@@ -180,7 +181,7 @@ class BackgroundKernel:
 
 
 def _compile_main(argv: list[str]) -> int:
-    """``python -m plant_sim.jit MODULE FUNCTION``: compile MODULE.FUNCTION for the pickled
+    """``python -m auv.jit MODULE FUNCTION``: compile MODULE.FUNCTION for the pickled
     numba signature on stdin into numba's cache."""
     import importlib
     module, name = argv

@@ -1,0 +1,298 @@
+"""Compiled model predictions of the PCH and Lyapunov observers: their forward-Euler sub-steps
+from t to t_end, one call per control tick, on float64 arrays (no I/O, no allocation).
+
+- ``pch_advance``: the PCH observer (``pch``): eqs 2.14-2.15 plus the injection of eq 6.27
+  with the erratum sign (times ``injection_sign``), each innovation used while its sample is
+  at most max_age old;
+- ``lyapunov_advance``: the Lyapunov observer's prediction (``lyapunov``): eq 2.15 with the
+  bias force J^T b, b' = -b / T, plus its attitude and rate injections at the INS rate.
+
+Written on named floats in the order of the scalar code they replace (J1 of eq 2.3, J2 of
+eq 2.5 corrected, C(nu) y = [y2 x a; y1 x a + y2 x b] with [a; b] = M nu (eq 2.11), D(nu) y =
+-sum_j D_ij |nu_j| y_j (eq 2.32), g of eq 5.5), so the compiled and the interpreted kernel give
+the same values bit for bit (``tests/test_observer_speed.py``). Compiled on first use (with
+``error_model="numpy"``: a division by zero gives inf / NaN as in Python floats' IEEE
+arithmetic would, never an exception inside a tick); on a cold numba cache the interpreted
+kernel runs while a child compiles it (``auv/jit.py``).
+
+A sample "not held" is passed with t_meas = -inf (t - t_meas <= max_age is then false).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from auv.jit import BackgroundKernel
+from auv.vehicle.model import VehicleModel
+
+NO_SAMPLE = -math.inf
+
+# constants of pch_advance: lambda_z, D_o1 lambda_z, max_age, injection_sign, h_max, W - B,
+# r_W (3), M (36, row-major), M^-1 (36), D derivatives (36), Lambda2 (3), D_o2 Lambda2 (3),
+# diag D_o3 (6)
+_P_M, _P_N, _P_D, _P_L, _P_K, _P_O = 9, 45, 81, 117, 120, 123
+N_PCH = 129
+
+# constants of lyapunov_advance: att_rate, rate_rate, use_gyro (1 / 0), bias_T, h_max, W - B,
+# r_W (3), M (36), M^-1 (36), D derivatives (36)
+_L_M, _L_N, _L_D = 9, 45, 81
+N_LYAPUNOV = 117
+
+
+def _model_rows(model: VehicleModel) -> list[float]:
+    return [*np.ravel(model.M).tolist(), *np.ravel(model.M_inv).tolist(),
+            *np.ravel(model.params.D_derivs).tolist()]
+
+
+def pch_constants(model: VehicleModel, lambda_z: float, D_o1: float, max_age: float,
+                  injection_sign: float, h_max: float, Lambda2, D_o2, D_o3) -> np.ndarray:
+    """The constants array of ``pch_advance`` (gains as in ``pch.PCHObserverGains``)."""
+    c = np.array([float(lambda_z), float(D_o1 * lambda_z), float(max_age), float(injection_sign),
+                  float(h_max), float(model.WB), *map(float, model.rW), *_model_rows(model),
+                  *map(float, Lambda2), *(np.asarray(D_o2, dtype=float) * np.asarray(Lambda2, dtype=float)).tolist(),
+                  *map(float, D_o3)])
+    assert c.shape == (N_PCH,)
+    return c
+
+
+def lyapunov_constants(model: VehicleModel, att_rate: float, rate_rate: float, use_gyro: bool,
+                       bias_T: float, h_max: float) -> np.ndarray:
+    """The constants array of ``lyapunov_advance``."""
+    c = np.array([float(att_rate), float(rate_rate), 1.0 if use_gyro else 0.0, float(bias_T), float(h_max),
+                  float(model.WB), *map(float, model.rW), *_model_rows(model)])
+    assert c.shape == (N_LYAPUNOV,)
+    return c
+
+
+@njit(cache=True, error_model="numpy")
+def _pch_advance(x, t, t_end, tau, c, dep, ins):
+    """Move x = [eta_hat, nu_hat] (12, in place) from t to t_end in forward-Euler sub-steps of
+    at most h_max and return the time reached:
+        eta_hat' = J(eta_hat) nu_hat + D_o Lambda e_eta                       (eq 2.14 + 6.27)
+        M nu_hat' = tau - C nu_hat - D nu_hat - g + J1^T Lambda1 e_eta1 + J2^T Lambda2 e_eta2
+                    + (D_o3 - C - D) e_nu                                       (eq 2.15 + 6.27)
+    (the injection times injection_sign; erratum: with e = x - x_hat its sign is the negative
+    of eq 6.27 as printed). dep = [t_meas, depth], ins = [t_meas, euler (3), velocity (3),
+    omega (3)]: the held samples; c: ``pch_constants``."""
+    lz, do1lz, max_age, sgn, h_max = c[0], c[1], c[2], c[3], c[4]
+    WB, xw, yw, zw = c[5], c[6], c[7], c[8]
+    M, N, D, L, K, O = _P_M, _P_N, _P_D, _P_L, _P_K, _P_O
+    T0, T1, T2, T3, T4, T5 = tau[0], tau[1], tau[2], tau[3], tau[4], tau[5]
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    u, v, w, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
+    cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
+    while t < t_end - 1e-12:
+        h = min(h_max, t_end - t)
+        cf, sf, ct, st, cp, sp, tt = cos(x3), sin(x3), cos(x4), sin(x4), cos(x5), sin(x5), tan(x4)
+        # J1 (eq 2.3), J2 (eq 2.5, corrected last row)
+        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
+        r20, r21, r22 = -st, ct * sf, cf * ct
+        j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
+        ed0 = r00 * u + r01 * v + r02 * w
+        ed1 = r10 * u + r11 * v + r12 * w
+        ed2 = r20 * u + r21 * v + r22 * w
+        ed3 = p + j01 * q + j02 * r
+        ed4 = cf * q - sf * r
+        ed5 = j21 * q + j22 * r
+        # [a; b] = M nu (eq 2.11)
+        a0 = c[M] * u + c[M + 1] * v + c[M + 2] * w + c[M + 3] * p + c[M + 4] * q + c[M + 5] * r
+        a1 = c[M + 6] * u + c[M + 7] * v + c[M + 8] * w + c[M + 9] * p + c[M + 10] * q + c[M + 11] * r
+        a2 = c[M + 12] * u + c[M + 13] * v + c[M + 14] * w + c[M + 15] * p + c[M + 16] * q + c[M + 17] * r
+        b0 = c[M + 18] * u + c[M + 19] * v + c[M + 20] * w + c[M + 21] * p + c[M + 22] * q + c[M + 23] * r
+        b1 = c[M + 24] * u + c[M + 25] * v + c[M + 26] * w + c[M + 27] * p + c[M + 28] * q + c[M + 29] * r
+        b2 = c[M + 30] * u + c[M + 31] * v + c[M + 32] * w + c[M + 33] * p + c[M + 34] * q + c[M + 35] * r
+        # the velocity injection (D_o3 - C - D) e_nu joins the model's -C nu - D nu: with
+        # y = nu + s e_nu (C(nu) y and D(nu) y are linear in y) the force is
+        #     tau - C(nu) y - D(nu) y - g + s [D_o3 e_nu + J1^T Lambda1 e_eta1 + J2^T Lambda2 e_eta2]
+        y0, y1, y2, y3, y4, y5 = u, v, w, p, q, r
+        ie2 = ie3 = ie4 = ie5 = 0.0
+        i0 = i1 = i2 = i3 = i4 = i5 = 0.0
+        if t - dep[0] <= max_age:
+            e_z = dep[1] - x2
+            ie2 = do1lz * e_z
+            fz = lz * e_z                                       # J1^T [0, 0, lambda_z e_z]
+            i0, i1, i2 = r20 * fz, r21 * fz, r22 * fz
+        if t - ins[0] <= max_age:
+            d = ins[1] - x3
+            ea0 = atan2(sin(d), cos(d))
+            d = ins[2] - x4
+            ea1 = atan2(sin(d), cos(d))
+            d = ins[3] - x5
+            ea2 = atan2(sin(d), cos(d))
+            ie3, ie4, ie5 = c[K] * ea0, c[K + 1] * ea1, c[K + 2] * ea2      # D_o2 Lambda2 e_a
+            l0, l1, l2 = c[L] * ea0, c[L + 1] * ea1, c[L + 2] * ea2          # J2^T Lambda2 e_a
+            i3 = l0
+            i4 = j01 * l0 + cf * l1 + j21 * l2
+            i5 = j02 * l0 - sf * l1 + j22 * l2
+            e0, e1, e2 = ins[4] - u, ins[5] - v, ins[6] - w                # e_nu
+            e3, e4, e5 = ins[7] - p, ins[8] - q, ins[9] - r
+            i0 += c[O] * e0
+            i1 += c[O + 1] * e1
+            i2 += c[O + 2] * e2
+            i3 += c[O + 3] * e3
+            i4 += c[O + 4] * e4
+            i5 += c[O + 5] * e5
+            if sgn == 1.0:
+                y0, y1, y2, y3, y4, y5 = u + e0, v + e1, w + e2, p + e3, q + e4, r + e5
+            else:
+                y0, y1, y2 = u + sgn * e0, v + sgn * e1, w + sgn * e2
+                y3, y4, y5 = p + sgn * e3, q + sgn * e4, r + sgn * e5
+        if sgn != 1.0:                                          # 1.0 * x == x: skip the products
+            ie2, ie3, ie4, ie5 = sgn * ie2, sgn * ie3, sgn * ie4, sgn * ie5
+            i0, i1, i2, i3, i4, i5 = sgn * i0, sgn * i1, sgn * i2, sgn * i3, sgn * i4, sgn * i5
+        # |nu_j| y_j: -D(nu) y = sum_j D_ij |nu_j| y_j (eq 2.32)
+        w0, w1, w2, w3, w4, w5 = abs(u) * y0, abs(v) * y1, abs(w) * y2, abs(p) * y3, abs(q) * y4, abs(r) * y5
+        ctsf, ctcf = ct * sf, ct * cf                           # g(eta), eq 5.5
+        # force: tau - C(nu) y - D(nu) y - g + injection
+        f0 = (T0 - (y4 * a2 - y5 * a1)
+              + (c[D] * w0 + c[D + 1] * w1 + c[D + 2] * w2 + c[D + 3] * w3 + c[D + 4] * w4 + c[D + 5] * w5)
+              - WB * st + i0)
+        f1 = (T1 - (y5 * a0 - y3 * a2)
+              + (c[D + 6] * w0 + c[D + 7] * w1 + c[D + 8] * w2 + c[D + 9] * w3 + c[D + 10] * w4 + c[D + 11] * w5)
+              + WB * ctsf + i1)
+        f2 = (T2 - (y3 * a1 - y4 * a0)
+              + (c[D + 12] * w0 + c[D + 13] * w1 + c[D + 14] * w2 + c[D + 15] * w3 + c[D + 16] * w4 + c[D + 17] * w5)
+              + WB * ctcf + i2)
+        f3 = (T3 - (y1 * a2 - y2 * a1 + y4 * b2 - y5 * b1)
+              + (c[D + 18] * w0 + c[D + 19] * w1 + c[D + 20] * w2 + c[D + 21] * w3 + c[D + 22] * w4 + c[D + 23] * w5)
+              - (-yw * ctcf + zw * ctsf) + i3)
+        f4 = (T4 - (y2 * a0 - y0 * a2 + y5 * b0 - y3 * b2)
+              + (c[D + 24] * w0 + c[D + 25] * w1 + c[D + 26] * w2 + c[D + 27] * w3 + c[D + 28] * w4 + c[D + 29] * w5)
+              - (zw * st + xw * ctcf) + i4)
+        f5 = (T5 - (y0 * a1 - y1 * a0 + y3 * b1 - y4 * b0)
+              + (c[D + 30] * w0 + c[D + 31] * w1 + c[D + 32] * w2 + c[D + 33] * w3 + c[D + 34] * w4 + c[D + 35] * w5)
+              - (-xw * ctsf - yw * st) + i5)
+        x0 += h * ed0
+        x1 += h * ed1
+        x2 += h * (ed2 + ie2)
+        d = x3 + h * (ed3 + ie3)
+        x3 = atan2(sin(d), cos(d))
+        d = x4 + h * (ed4 + ie4)
+        x4 = atan2(sin(d), cos(d))
+        d = x5 + h * (ed5 + ie5)
+        x5 = atan2(sin(d), cos(d))
+        u += h * (c[N] * f0 + c[N + 1] * f1 + c[N + 2] * f2 + c[N + 3] * f3 + c[N + 4] * f4 + c[N + 5] * f5)
+        v += h * (c[N + 6] * f0 + c[N + 7] * f1 + c[N + 8] * f2 + c[N + 9] * f3 + c[N + 10] * f4 + c[N + 11] * f5)
+        w += h * (c[N + 12] * f0 + c[N + 13] * f1 + c[N + 14] * f2 + c[N + 15] * f3 + c[N + 16] * f4 + c[N + 17] * f5)
+        p += h * (c[N + 18] * f0 + c[N + 19] * f1 + c[N + 20] * f2 + c[N + 21] * f3 + c[N + 22] * f4 + c[N + 23] * f5)
+        q += h * (c[N + 24] * f0 + c[N + 25] * f1 + c[N + 26] * f2 + c[N + 27] * f3 + c[N + 28] * f4 + c[N + 29] * f5)
+        r += h * (c[N + 30] * f0 + c[N + 31] * f1 + c[N + 32] * f2 + c[N + 33] * f3 + c[N + 34] * f4 + c[N + 35] * f5)
+        t += h
+    x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
+    x[6], x[7], x[8], x[9], x[10], x[11] = u, v, w, p, q, r
+    return t
+
+
+@njit(cache=True, error_model="numpy")
+def _lyapunov_advance(x, t, t_end, tau, c, ins):
+    """Move x = [eta_hat, nu_hat, b_hat] (18, in place) from t to t_end in forward-Euler
+    sub-steps of at most h_max and return the time reached: eta' = J(eta) nu (eqs 2.3, 2.5)
+    plus att_rate x the wrapped attitude error, nu' of eq 2.15 with the bias force J^T b
+    (plus rate_rate x the body-rate error when use_gyro), b' = -b / T; the injections while
+    the INS sample ins = [t_meas, euler (3), omega (3)] is under 0.5 s old. c:
+    ``lyapunov_constants``."""
+    ar, rr, gyro, bT, h_max = c[0], c[1], c[2], c[3], c[4]
+    WB, xw, yw, zw = c[5], c[6], c[7], c[8]
+    M, N, D = _L_M, _L_N, _L_D
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    u, v, w, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
+    c0, c1, c2, c3, c4, c5 = x[12], x[13], x[14], x[15], x[16], x[17]
+    T0, T1, T2, T3, T4, T5 = tau[0], tau[1], tau[2], tau[3], tau[4], tau[5]
+    t_ins, em0, em1, em2, wm0, wm1, wm2 = ins[0], ins[1], ins[2], ins[3], ins[4], ins[5], ins[6]
+    cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
+    while t < t_end - 1e-12:
+        h = min(h_max, t_end - t)
+        # J1 (eq 2.3) and J2 (eq 2.5, corrected)
+        cf, sf = cos(x3), sin(x3)
+        ct, st = cos(x4), sin(x4)
+        cp, sp = cos(x5), sin(x5)
+        tt4 = tan(x4)
+        R0, R1, R2 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+        R3, R4, R5 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
+        R6, R7, R8 = -st, ct * sf, cf * ct
+        J1_, J2_, J4, J5, J7, J8 = sf * tt4, cf * tt4, cf, -sf, sf / ct, cf / ct
+        ed0 = R0 * u + R1 * v + R2 * w
+        ed1 = R3 * u + R4 * v + R5 * w
+        ed2 = R6 * u + R7 * v + R8 * w
+        ed3 = p + J1_ * q + J2_ * r
+        ed4 = J4 * q + J5 * r
+        ed5 = J7 * q + J8 * r
+        # tau + J^T b (the moment part only when b2 != 0, as VehicleModel.bias_force)
+        t0 = T0 + (R0 * c0 + R3 * c1 + R6 * c2)
+        t1 = T1 + (R1 * c0 + R4 * c1 + R7 * c2)
+        t2 = T2 + (R2 * c0 + R5 * c1 + R8 * c2)
+        t3, t4, t5 = T3, T4, T5
+        if c3 != 0.0 or c4 != 0.0 or c5 != 0.0:
+            t3 += c3
+            t4 += J1_ * c3 + J4 * c4 + J7 * c5
+            t5 += J2_ * c3 + J5 * c4 + J8 * c5
+        # M nu_dot = tau + J^T b - C(nu) nu - D(nu) nu - g(eta) (eq 2.15; C of eq 2.11 in its
+        # Kirchhoff form with [a; b] = M nu, D of eq 2.32, g of eq 5.5 with r3 = J1's last row)
+        a0 = c[M] * u + c[M + 1] * v + c[M + 2] * w + c[M + 3] * p + c[M + 4] * q + c[M + 5] * r
+        a1 = c[M + 6] * u + c[M + 7] * v + c[M + 8] * w + c[M + 9] * p + c[M + 10] * q + c[M + 11] * r
+        a2 = c[M + 12] * u + c[M + 13] * v + c[M + 14] * w + c[M + 15] * p + c[M + 16] * q + c[M + 17] * r
+        b0 = c[M + 18] * u + c[M + 19] * v + c[M + 20] * w + c[M + 21] * p + c[M + 22] * q + c[M + 23] * r
+        b1 = c[M + 24] * u + c[M + 25] * v + c[M + 26] * w + c[M + 27] * p + c[M + 28] * q + c[M + 29] * r
+        b2 = c[M + 30] * u + c[M + 31] * v + c[M + 32] * w + c[M + 33] * p + c[M + 34] * q + c[M + 35] * r
+        w0, w1, w2, w3, w4, w5 = abs(u) * u, abs(v) * v, abs(w) * w, abs(p) * p, abs(q) * q, abs(r) * r
+        ctsf, ctcf = R7, R8                               # g(eta), eq 5.5: r3 = J1's last row
+        f0 = (t0 - (q * a2 - r * a1)
+              + (c[D] * w0 + c[D + 1] * w1 + c[D + 2] * w2 + c[D + 3] * w3 + c[D + 4] * w4 + c[D + 5] * w5)
+              - WB * st)
+        f1 = (t1 - (r * a0 - p * a2)
+              + (c[D + 6] * w0 + c[D + 7] * w1 + c[D + 8] * w2 + c[D + 9] * w3 + c[D + 10] * w4 + c[D + 11] * w5)
+              + WB * ctsf)
+        f2 = (t2 - (p * a1 - q * a0)
+              + (c[D + 12] * w0 + c[D + 13] * w1 + c[D + 14] * w2 + c[D + 15] * w3 + c[D + 16] * w4 + c[D + 17] * w5)
+              + WB * ctcf)
+        f3 = (t3 - (v * a2 - w * a1 + q * b2 - r * b1)
+              + (c[D + 18] * w0 + c[D + 19] * w1 + c[D + 20] * w2 + c[D + 21] * w3 + c[D + 22] * w4 + c[D + 23] * w5)
+              - (-yw * ctcf + zw * ctsf))
+        f4 = (t4 - (w * a0 - u * a2 + r * b0 - p * b2)
+              + (c[D + 24] * w0 + c[D + 25] * w1 + c[D + 26] * w2 + c[D + 27] * w3 + c[D + 28] * w4 + c[D + 29] * w5)
+              - (zw * st + xw * ctcf))
+        f5 = (t5 - (u * a1 - v * a0 + p * b1 - q * b0)
+              + (c[D + 30] * w0 + c[D + 31] * w1 + c[D + 32] * w2 + c[D + 33] * w3 + c[D + 34] * w4 + c[D + 35] * w5)
+              - (-xw * ctsf - yw * st))
+        nd0 = c[N] * f0 + c[N + 1] * f1 + c[N + 2] * f2 + c[N + 3] * f3 + c[N + 4] * f4 + c[N + 5] * f5
+        nd1 = c[N + 6] * f0 + c[N + 7] * f1 + c[N + 8] * f2 + c[N + 9] * f3 + c[N + 10] * f4 + c[N + 11] * f5
+        nd2 = c[N + 12] * f0 + c[N + 13] * f1 + c[N + 14] * f2 + c[N + 15] * f3 + c[N + 16] * f4 + c[N + 17] * f5
+        nd3 = c[N + 18] * f0 + c[N + 19] * f1 + c[N + 20] * f2 + c[N + 21] * f3 + c[N + 22] * f4 + c[N + 23] * f5
+        nd4 = c[N + 24] * f0 + c[N + 25] * f1 + c[N + 26] * f2 + c[N + 27] * f3 + c[N + 28] * f4 + c[N + 29] * f5
+        nd5 = c[N + 30] * f0 + c[N + 31] * f1 + c[N + 32] * f2 + c[N + 33] * f3 + c[N + 34] * f4 + c[N + 35] * f5
+        if t - t_ins < 0.5:                               # attitude (and rate) injection
+            d = em0 - x3
+            ed3 += ar * atan2(sin(d), cos(d))
+            d = em1 - x4
+            ed4 += ar * atan2(sin(d), cos(d))
+            d = em2 - x5
+            ed5 += ar * atan2(sin(d), cos(d))
+            if gyro != 0.0:
+                nd3 += rr * (wm0 - p)
+                nd4 += rr * (wm1 - q)
+                nd5 += rr * (wm2 - r)
+        x0, x1, x2 = x0 + h * ed0, x1 + h * ed1, x2 + h * ed2
+        d = x3 + h * ed3
+        x3 = atan2(sin(d), cos(d))
+        d = x4 + h * ed4
+        x4 = atan2(sin(d), cos(d))
+        d = x5 + h * ed5
+        x5 = atan2(sin(d), cos(d))
+        u, v, w = u + h * nd0, v + h * nd1, w + h * nd2
+        p, q, r = p + h * nd3, q + h * nd4, r + h * nd5
+        c0, c1, c2 = c0 - h * c0 / bT, c1 - h * c1 / bT, c2 - h * c2 / bT
+        c3, c4, c5 = c3 - h * c3 / bT, c4 - h * c4 / bT, c5 - h * c5 / bT
+        t += h
+    x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
+    x[6], x[7], x[8], x[9], x[10], x[11] = u, v, w, p, q, r
+    x[12], x[13], x[14], x[15], x[16], x[17] = c0, c1, c2, c3, c4, c5
+    return t
+
+
+# called as pch_advance(x, t, t_end, tau, c, dep, ins) -> t: compiled, or interpreted while
+# a child compiles it on a cold cache (auv/jit.py)
+pch_advance = BackgroundKernel(_pch_advance, __name__)
+lyapunov_advance = BackgroundKernel(_lyapunov_advance, __name__)
