@@ -144,7 +144,7 @@ def test_the_lyapunov_scalar_substep_is_the_model(mares, gyro):
         fresh = trial % 4 != 0
         ins = InsSample(1.0 if fresh else 0.4, 1.0, eta[3:] + rng.normal(size=3) * 0.05,
                         nu[3:] + rng.normal(size=3) * 0.05, nu[:3], np.zeros(3))
-        obs._ins = ins
+        obs._feed([ins])
         h = 0.013
         obs._advance(1.0 + h, tau)
         eta_dot = J(eta) @ nu

@@ -43,7 +43,6 @@ horizontal estimate (the INS velocity is over ground), with "model" the force b 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -53,6 +52,8 @@ from auv.vehicle.messages import InsSample, PositionFix, SensorSample
 
 from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger, all_finite, take_fix
 from .pch import PCHObserver
+from .predict import (ADVANCE, BLEND, F_GAMMA, F_GAMMA_FIX, F_PDR, F_SHOWN, F_T, F_X, N_FUSED, NO_SAMPLE,
+                      fused_tick)
 
 DEAD_RECKONING = ("ins", "model")
 GNSS_COUNTERS = ("gnss_accepted", "gnss_rejected")
@@ -84,30 +85,44 @@ class FusedGains:
 
 
 class FusedObserver:
-    """See the module doc. The per-tick work (dead reckoning, the history, the correction
-    predicted to now, the blend) is scalar math on floats; the Kalman filter (x, P: numpy) runs
-    at the fixes only."""
+    """See the module doc. The per-tick work (the PCH prediction, dead reckoning, the correction
+    predicted to now, the blend) is one call of the compiled ``predict.fused_tick``; the Kalman
+    filter (x, P: numpy) runs at the fixes only."""
 
     def __init__(self, pch: PCHObserver, gains: FusedGains = FusedGains()) -> None:
         self.pch = pch
         self.k = gains
         self.t_fix = pch.t                                  # time of the correction state
-        self.x = np.zeros(4)                                # [dp_N, dp_E, d_1, d_2]
         self.P = np.diag([gains.p0_pos] * 2 + [gains.p0_vel] * 2)
-        self._p_dr = pch.eta[:2].tolist()                   # dead-reckoned position at self.t
-        self._gamma = [0.0] * 4                             # integral of G(t) dt (2 x 2, flat)
+        # the per-tick state, moved on by the compiled predict.fused_tick (layout: predict.F_*):
+        # self.t, p_dr, Gamma (integral of G(t) dt, 2 x 2 flat), Gamma at t_fix, the filter's
+        # x = [dp_N, dp_E, d_1, d_2], the correction shown, the fix steps not yet shown, ...
+        self._f = np.zeros(N_FUSED)
+        self._f[F_T] = pch.t                                # time of the last output
+        self._f[F_PDR:F_PDR + 2] = pch._x[:2]               # dead-reckoned position at self.t
         # history of [p_dr (2), Gamma (4)] for latency compensation
-        self._hist = History(pch.t, np.array(self._p_dr + self._gamma), gains.history_s)
-        self._gamma_fix = list(self._gamma)                 # Gamma at t_fix
-        self._ins_origin: tuple[list, list] | None = None   # (position_dr, p_dr) at the first INS
+        self._hist = History(pch.t, self._f[F_PDR:F_GAMMA + 4], gains.history_s)
         self._ins_last: InsSample | None = None
+        self._dr = np.array([NO_SAMPLE, 0.0, 0.0])          # [t_meas, position_dr (2)] of _ins_last
+        self._cf = np.array([gains.drift_frame == "body", gains.dead_reckoning == "model", gains.blend_s],
+                            dtype=float)
+        self._out = np.zeros(12)
         self.accepted_fixes = 0
-        self._shown = [0.0, 0.0]                            # correction in the output
-        self._jump = [0.0, 0.0]                             # part of the fix steps not yet shown
-        self.t = pch.t                                      # time of the last output
         self._book = Ledger(extra=GNSS_COUNTERS)
-        self._body = gains.drift_frame == "body"
-        self._model_dr = gains.dead_reckoning == "model"
+
+    @property
+    def t(self) -> float:
+        """Time of the last output."""
+        return float(self._f[F_T])
+
+    @property
+    def x(self) -> np.ndarray:
+        """The correction filter's state [dp_N, dp_E, d_1, d_2] (a view)."""
+        return self._f[F_X:F_X + 4]
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._f[F_X:F_X + 4] = value
 
     @property
     def n_rejected(self) -> int:
@@ -126,9 +141,9 @@ class FusedObserver:
         return out
 
     def _estimate(self, t: float) -> Estimate:
-        x = self.pch._x.copy()
-        x[0] = self._p_dr[0] + self._shown[0]
-        x[1] = self._p_dr[1] + self._shown[1]
+        x, f = self.pch._x.copy(), self._f
+        x[0] = f[F_PDR] + f[F_SHOWN]
+        x[1] = f[F_PDR + 1] + f[F_SHOWN + 1]
         return Estimate(t, x[:6], x[6:])
 
     def _predict(self, dt: float, G: np.ndarray) -> None:
@@ -167,7 +182,7 @@ class FusedObserver:
             return
         p_dr, gamma = h[:2], h[2:]
         x_save, P_save = self.x.copy(), self.P.copy()
-        self._predict(f.t_meas - self.t_fix, (gamma - np.array(self._gamma_fix)).reshape(2, 2))
+        self._predict(f.t_meas - self.t_fix, (gamma - self._f[F_GAMMA_FIX:F_GAMMA_FIX + 4]).reshape(2, 2))
         innov = f.position[:2] - (p_dr + self.x[:2])
         S = self.P[:2, :2] + np.eye(2) * max(f.sigma, 1e-3) ** 2
         S_inv = np.linalg.inv(S)
@@ -180,47 +195,9 @@ class FusedObserver:
         self.P = self.P - K @ self.P[:2, :]
         self.P = 0.5 * (self.P + self.P.T)
         self.t_fix = f.t_meas
-        self._gamma_fix = gamma.tolist()
+        self._f[F_GAMMA_FIX:F_GAMMA_FIX + 4] = gamma
         self._book.taken(f)
         self.accepted_fixes += 1
-
-    def _correction_now(self) -> list[float]:
-        """dp predicted from t_fix to the latest history time (dp + G d)."""
-        g, gf = self._gamma, self._gamma_fix
-        dp0, dp1, d0, d1 = self.x.tolist()
-        return [dp0 + ((g[0] - gf[0]) * d0 + (g[1] - gf[1]) * d1),
-                dp1 + ((g[2] - gf[2]) * d0 + (g[3] - gf[3]) * d1)]
-
-    def _dead_reckon(self, t: float, step0: float, step1: float, psi: float, u: float,
-                     v: float) -> None:
-        """Move p_dr and Gamma from self.t to t (step: the PCH position's move over the tick;
-        psi, u, v: the PCH heading and horizontal body velocity at t)."""
-        dt = max(t - self.t, 0.0)
-        c, s = math.cos(psi), math.sin(psi)               # R(psi_hat), once per tick
-        g = self._gamma
-        if self._body:                                    # G = R(psi_hat)
-            self._gamma = [g[0] + c * dt, g[1] + -s * dt, g[2] + s * dt, g[3] + c * dt]
-        else:                                             # G = I
-            self._gamma = [g[0] + dt, g[1] + 0.0 * dt, g[2] + 0.0 * dt, g[3] + dt]
-        p = self._p_dr
-        if self._model_dr:
-            self._p_dr = [p[0] + step0, p[1] + step1]
-            return
-        s_ins = self.pch.ins                              # newest INS taken by the PCH observer
-        if s_ins is not None and s_ins is not self._ins_last and (
-                self._ins_last is None or s_ins.t_meas > self._ins_last.t_meas) and all_finite(s_ins.position_dr):
-            self._ins_last = s_ins
-        ins = self._ins_last
-        if ins is None:
-            self._p_dr = [p[0] + step0, p[1] + step1]
-            return
-        vn, ve = c * u - s * v, s * u + c * v             # the PCH velocity (between INS samples)
-        age = max(t - ins.t_meas, 0.0)
-        dr = ins.position_dr[:2].tolist()
-        if self._ins_origin is None:                      # p_dr moved on to t first
-            self._ins_origin = (dr, [(p[0] + step0) - vn * age, (p[1] + step1) - ve * age])
-        dr0, p0 = self._ins_origin
-        self._p_dr = [p0[0] + (dr[0] - dr0[0]) + vn * age, p0[1] + (dr[1] - dr0[1]) + ve * age]
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
         if self._book.going_back(t, self.t, samples):
@@ -233,23 +210,26 @@ class FusedObserver:
         else:
             others = samples
         pch = self.pch
-        p0, p1 = pch._x[:2].tolist()
-        pch._step(t, others, tau)
-        xl = pch._x.tolist()
-        self._dead_reckon(t, xl[0] - p0, xl[1] - p1, xl[5], xl[6], xl[7])
-        self._hist.append(pch.t, (*self._p_dr, *self._gamma))
-        before = self._correction_now()
-        for f in fixes:
-            self._take_fix(f)
-        target = self._correction_now() if fixes else before  # correction predicted to now
-        # the step a fix makes is blended in over blend_s; the drift in between is not delayed
-        a = 1.0 if self.k.blend_s <= 0 else min(1.0, max(0.0, t - self.t) / self.k.blend_s)
-        j = self._jump
-        self._jump = j = [(1.0 - a) * (j[0] + before[0] - target[0]),
-                          (1.0 - a) * (j[1] + before[1] - target[1])]
-        self._shown = sh = [target[0] + j[0], target[1] + j[1]]
-        self.t = t
-        xl[0] = self._p_dr[0] + sh[0]
-        xl[1] = self._p_dr[1] + sh[1]
-        x = np.array(xl)                                  # one array; eta, nu are views of it
+        tau_ok = pch._take(t, others, tau)
+        s_ins = pch.ins                                   # newest INS taken by the PCH observer
+        last = self._ins_last
+        if s_ins is not None and s_ins is not last and (last is None or s_ins.t_meas > last.t_meas) \
+                and all_finite(s_ins.position_dr):
+            self._ins_last = s_ins
+            self._dr = np.array((s_ins.t_meas, *s_ins.position_dr[:2].tolist()), dtype=float)
+        # the PCH prediction to t (none if its time went back), dead reckoning, the correction
+        # now, and (no fixes) the blend and the output: one compiled call
+        kernel_tau, t_end = (pch._book._tau, pch.t) if tau_ok is None else (tau_ok, float(t))
+        f, out = self._f, self._out
+        args = (pch._x, pch.t, t_end, kernel_tau, pch._c, pch._dep_m, pch._ins_m, float(t), f, self._dr, self._cf)
+        if not fixes:
+            pch.t = float(fused_tick(*args, ADVANCE | BLEND, out))
+            self._hist.append(pch.t, f[F_PDR:F_GAMMA + 4])
+        else:
+            pch.t = float(fused_tick(*args, ADVANCE, out))
+            self._hist.append(pch.t, f[F_PDR:F_GAMMA + 4])
+            for fix in fixes:
+                self._take_fix(fix)
+            fused_tick(*args, BLEND, out)
+        x = out.copy()                                    # one array; eta, nu are views of it
         return Estimate(t, x[:6], x[6:])

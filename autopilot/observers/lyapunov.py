@@ -118,9 +118,10 @@ class LyapunovObserver(FixBookkeeping):
                  nu0: np.ndarray | None = None, t0: float = 0.0, use_gyro: bool = True) -> None:
         self.model = model
         self.k = gains
-        self.eta = np.array(eta0, dtype=float)
-        self.nu = np.zeros(6) if nu0 is None else np.array(nu0, dtype=float)
-        self.b = np.zeros(6)
+        self._x = np.zeros(18)                     # [eta_hat, nu_hat, b_hat]: the kernel's state
+        self.eta = eta0
+        if nu0 is not None:
+            self.nu = nu0
         self.t = float(t0)
         self.use_gyro = use_gyro
         M = model.M
@@ -133,7 +134,34 @@ class LyapunovObserver(FixBookkeeping):
         self._n_gated = 0
         self._book = Ledger()
         self._c = lyapunov_constants(model, gains.att_rate, gains.rate_rate, use_gyro, gains.bias_T, gains.h_max)
-        self._no_ins = np.array([NO_SAMPLE] + [0.0] * 6)
+        self._ins_m = np.array([NO_SAMPLE] + [0.0] * 6)   # the INS held: t_meas, euler (3), omega (3)
+
+    @property
+    def eta(self) -> np.ndarray:
+        """eta_hat (a copy)."""
+        return self._x[:6].copy()
+
+    @eta.setter
+    def eta(self, value: np.ndarray) -> None:
+        self._x[:6] = np.asarray(value, dtype=float).reshape(6)
+
+    @property
+    def nu(self) -> np.ndarray:
+        """nu_hat (a copy)."""
+        return self._x[6:12].copy()
+
+    @nu.setter
+    def nu(self, value: np.ndarray) -> None:
+        self._x[6:12] = np.asarray(value, dtype=float).reshape(6)
+
+    @property
+    def b(self) -> np.ndarray:
+        """b_hat, the bias force of eq 2.16 (a copy)."""
+        return self._x[12:].copy()
+
+    @b.setter
+    def b(self, value: np.ndarray) -> None:
+        self._x[12:] = np.asarray(value, dtype=float).reshape(6)
 
     def decay_rates(self) -> dict[str, float]:
         """Slowest designed error decay rate of each channel (1/s)."""
@@ -142,18 +170,19 @@ class LyapunovObserver(FixBookkeeping):
     def _correct_axes(self, axes: list[int], innov: np.ndarray, K: np.ndarray,
                       latency: float = 0.0) -> None:
         """x_hat += A(latency) K x1_tilde on translational axes (position, earth velocity, bias)."""
-        R, _ = _rotations(*self.eta[3:6].tolist())
-        nu1 = self.nu[:3].tolist()
+        x = self._x
+        R, _ = _rotations(*x[3:6].tolist())
+        nu1 = x[6:9].tolist()
         v_e = [R[3 * i] * nu1[0] + R[3 * i + 1] * nu1[1] + R[3 * i + 2] * nu1[2] for i in range(3)]
         for a, r in zip(axes, innov):
             d = K * r                                      # x3 is a force (m x2' = x3)
             if latency > 0:
                 d = chain_transition(self.model.M[a, a], self.k.bias_T, latency) @ d
-            self.eta[a] += d[0]
+            x[a] += d[0]
             v_e[a] += d[1]
-            self.b[a] += d[2]
+            x[12 + a] += d[2]
         for i in range(3):                                 # nu1 = J1^T v_e
-            self.nu[i] = R[i] * v_e[0] + R[3 + i] * v_e[1] + R[6 + i] * v_e[2]
+            x[6 + i] = R[i] * v_e[0] + R[3 + i] * v_e[1] + R[6 + i] * v_e[2]
 
     def _feed(self, samples) -> None:
         n = self._book.n
@@ -176,39 +205,36 @@ class LyapunovObserver(FixBookkeeping):
                 p_then = self._hist.at(s.t_meas) if math.isfinite(s.depth) else None
                 if p_then is None:
                     n["rejected_samples"] += 1              # malformed, or older than the history
-                elif self._book.is_new(s):
-                    self._book.taken(s)
+                elif self._book.take_new(s):
                     self._correct_axes([2], np.array([s.depth - p_then[2]]), self.K_depth)
             elif isinstance(s, InsSample):
-                if not all_finite(s.euler, s.omega):
+                m = (*s.euler.ravel().tolist(), *s.omega.ravel().tolist())
+                if len(m) != 6 or not all(map(math.isfinite, m)):
                     n["rejected_samples"] += 1
-                elif self._book.is_new(s):
-                    self._book.taken(s)
+                elif self._book.take_new(s):
                     self._ins = s
+                    self._ins_m = np.array((s.t_meas, *m), dtype=float)
 
     def update(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> Estimate:
         """Apply the new samples, predict to time t with the applied tau held, return x_hat.
         With t earlier than self.t: x_hat unchanged, the samples are applied at the next call."""
         if self._book.going_back(t, self.t, samples):
-            return Estimate(self.t, self.eta.copy(), self.nu.copy())
+            return self._estimate()
         tau = self._book.finite_tau(tau)
         self._feed(self._book.release(samples))
         if self.t < t - 1e-12:
             self._advance(t, tau)
-        self._hist.append(self.t, self.eta[:3])
-        return Estimate(self.t, self.eta.copy(), self.nu.copy())
+        self._hist.append(self.t, self._x[:3])
+        return self._estimate()
+
+    def _estimate(self) -> Estimate:
+        x = self._x[:12].copy()                            # one array; eta, nu are views of it
+        return Estimate(self.t, x[:6], x[6:])
 
     def _advance(self, t: float, tau: np.ndarray) -> None:
         """Forward-Euler sub-steps of at most h_max to t: eta' = J(eta) nu (+ the attitude
         injection), nu' of eq 2.15 with the bias force J^T b (+ the rate injection),
         b' = -b / T: one call of the compiled kernel ``predict.lyapunov_advance`` (the same
         equations as ``VehicleModel.nu_dot``)."""
-        x = np.concatenate((self.eta, self.nu, self.b))
         tau = tau if type(tau) is np.ndarray else np.array(tau, dtype=float)
-        ins = self._ins
-        if ins is None:
-            ins_m = self._no_ins
-        else:
-            ins_m = np.array((ins.t_meas, *ins.euler.tolist(), *ins.omega.tolist()), dtype=float)
-        self.t = float(lyapunov_advance(x, self.t, float(t), tau, self._c, ins_m))
-        self.eta, self.nu, self.b = x[:6], x[6:12], x[12:]
+        self.t = float(lyapunov_advance(self._x, self.t, float(t), tau, self._c, self._ins_m))

@@ -152,14 +152,22 @@ class PCHObserver:
         tau = tau if type(tau) is np.ndarray else np.array(tau, dtype=float)
         self.t = float(pch_advance(self._x, self.t, float(t_end), tau, self._c, self._dep_m, self._ins_m))
 
+    def _take(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> np.ndarray | None:
+        """Take the samples and screen tau (``update`` up to its prediction): the tau to apply,
+        or None (samples deferred) if t is earlier than self.t."""
+        book = self._book
+        if book.going_back(t, self.t, samples):
+            return None
+        tau = book.finite_tau(tau)
+        self.feed(book.release(samples))
+        return tau
+
     def _step(self, t: float, samples: Sequence[SensorSample], tau: np.ndarray) -> bool:
         """Take the samples and integrate to t (``update`` without the Estimate); False (x_hat
         unchanged, samples deferred) if t is earlier than self.t."""
-        book = self._book
-        if book.going_back(t, self.t, samples):
+        tau = self._take(t, samples, tau)
+        if tau is None:
             return False
-        tau = book.finite_tau(tau)
-        self.feed(book.release(samples))
         if self.t < t - 1e-12:
             self._advance(float(t), tau)
         return True

@@ -1,11 +1,15 @@
-"""Compiled model predictions of the PCH and Lyapunov observers: their forward-Euler sub-steps
-from t to t_end, one call per control tick, on float64 arrays (no I/O, no allocation).
+"""Compiled per-tick numerics of the observers: their forward-Euler predictions from t to t_end
+and the fused observer's dead reckoning, one call per control tick, on float64 arrays (no I/O,
+no allocation).
 
 - ``pch_advance``: the PCH observer (``pch``): eqs 2.14-2.15 plus the injection of eq 6.27
   with the erratum sign (times ``injection_sign``), each innovation used while its sample is
   at most max_age old;
 - ``lyapunov_advance``: the Lyapunov observer's prediction (``lyapunov``): eq 2.15 with the
-  bias force J^T b, b' = -b / T, plus its attitude and rate injections at the INS rate.
+  bias force J^T b, b' = -b / T, plus its attitude and rate injections at the INS rate;
+- ``fused_tick``: the fused observer's tick (``fused``): the PCH prediction, the dead-reckoned
+  position p_dr and the drift integral Gamma, the correction dp + G d predicted to now and the
+  blend of a fix's step; the Kalman filter at the fixes stays in numpy.
 
 Written on named floats in the order of the scalar code they replace (J1 of eq 2.3, J2 of
 eq 2.5 corrected, C(nu) y = [y2 x a; y1 x a + y2 x b] with [a; b] = M nu (eq 2.11), D(nu) y =
@@ -292,7 +296,86 @@ def _lyapunov_advance(x, t, t_end, tau, c, ins):
     return t
 
 
+# the fused observer's state (``fused_tick``): self.t (the last output), p_dr (2), Gamma (4, the
+# integral of G dt, row-major), Gamma at t_fix (4), the filter's x = [dp (2), d (2)], the
+# correction shown (2), the part of the fix steps not yet shown (2), the INS origin (its
+# position_dr (2) and p_dr (2) at the first INS used), 1.0 once the origin is set, the
+# correction predicted to now before this tick's fixes (2)
+F_T, F_PDR, F_GAMMA, F_GAMMA_FIX, F_X, F_SHOWN, F_JUMP, F_ORIGIN, F_HAS_ORIGIN, F_BEFORE = (
+    0, 1, 3, 7, 11, 15, 17, 19, 23, 24)
+N_FUSED = 26
+ADVANCE, BLEND = 1, 2          # the phases of fused_tick
+
+
+@njit(cache=True, error_model="numpy")
+def _fused_tick(xp, t_pch, t_end, tau, cp, dep, ins, t, f, dr, cf, phases, out):
+    """One tick of the fused observer at time t (``fused``): with ``phases`` & ADVANCE, the PCH
+    observer's prediction of x_hat = xp from t_pch to t (``_pch_advance``; cp, dep, ins as
+    there), then the dead reckoning from f's time to t,
+        Gamma += G dt, G = R(psi_hat) (cf[0] = 1: body-frame drift) or I,
+        p_dr = the INS position_dr increments from its origin + the PCH velocity x the sample's
+               age (dr = [t_meas, position_dr (2)] of the newest INS with a finite one, t_meas
+               = -inf without), or p_dr + the PCH position's move (cf[1] = 1: model dead
+               reckoning, or no INS yet),
+    and the correction predicted to now, dp + (Gamma - Gamma_fix) d (into f's "before"); with
+    ``phases`` & BLEND, the blend of the step the fixes of this tick made (a = (t - t_out) /
+    blend_s, cf[2] = blend_s), the output x_hat (into ``out``: xp with p_dr + the correction
+    shown as its position) and f's time moved to t. Returns the PCH observer's time."""
+    if phases & ADVANCE:
+        p0, p1 = xp[0], xp[1]
+        t_pch = _pch_advance(xp, t_pch, t_end, tau, cp, dep, ins)
+        step0, step1 = xp[0] - p0, xp[1] - p1
+        d = t - f[F_T]
+        dt = 0.0 if 0.0 > d else d                        # max(t - self.t, 0.0)
+        c, s = math.cos(xp[5]), math.sin(xp[5])           # R(psi_hat), once per tick
+        g = F_GAMMA
+        if cf[0] != 0.0:                                  # G = R(psi_hat)
+            f[g], f[g + 1], f[g + 2], f[g + 3] = f[g] + c * dt, f[g + 1] + -s * dt, f[g + 2] + s * dt, f[g + 3] + c * dt
+        else:                                             # G = I
+            f[g], f[g + 1], f[g + 2], f[g + 3] = f[g] + dt, f[g + 1] + 0.0 * dt, f[g + 2] + 0.0 * dt, f[g + 3] + dt
+        pd0, pd1 = f[F_PDR], f[F_PDR + 1]
+        if cf[1] != 0.0 or dr[0] == -math.inf:
+            f[F_PDR], f[F_PDR + 1] = pd0 + step0, pd1 + step1
+        else:
+            u, v = xp[6], xp[7]
+            vn, ve = c * u - s * v, s * u + c * v         # the PCH velocity (between INS samples)
+            d = t - dr[0]
+            age = 0.0 if 0.0 > d else d
+            o = F_ORIGIN
+            if f[F_HAS_ORIGIN] == 0.0:                    # p_dr moved on to t first
+                f[o], f[o + 1] = dr[1], dr[2]
+                f[o + 2], f[o + 3] = (pd0 + step0) - vn * age, (pd1 + step1) - ve * age
+                f[F_HAS_ORIGIN] = 1.0
+            f[F_PDR] = f[o + 2] + (dr[1] - f[o]) + vn * age
+            f[F_PDR + 1] = f[o + 3] + (dr[2] - f[o + 1]) + ve * age
+        g, gf, x = F_GAMMA, F_GAMMA_FIX, F_X               # dp + G d, G = Gamma - Gamma_fix
+        f[F_BEFORE] = f[x] + ((f[g] - f[gf]) * f[x + 2] + (f[g + 1] - f[gf + 1]) * f[x + 3])
+        f[F_BEFORE + 1] = f[x + 1] + ((f[g + 2] - f[gf + 2]) * f[x + 2] + (f[g + 3] - f[gf + 3]) * f[x + 3])
+    if phases & BLEND:
+        g, gf, x = F_GAMMA, F_GAMMA_FIX, F_X               # the correction predicted to now
+        tg0 = f[x] + ((f[g] - f[gf]) * f[x + 2] + (f[g + 1] - f[gf + 1]) * f[x + 3])
+        tg1 = f[x + 1] + ((f[g + 2] - f[gf + 2]) * f[x + 2] + (f[g + 3] - f[gf + 3]) * f[x + 3])
+        blend_s = cf[2]
+        if blend_s <= 0:
+            a = 1.0
+        else:
+            d = t - f[F_T]
+            a = (d if d > 0.0 else 0.0) / blend_s         # min(1.0, max(0.0, t - self.t) / blend_s)
+            a = a if a < 1.0 else 1.0
+        j0 = (1.0 - a) * (f[F_JUMP] + f[F_BEFORE] - tg0)
+        j1 = (1.0 - a) * (f[F_JUMP + 1] + f[F_BEFORE + 1] - tg1)
+        f[F_JUMP], f[F_JUMP + 1] = j0, j1
+        f[F_SHOWN], f[F_SHOWN + 1] = tg0 + j0, tg1 + j1
+        f[F_T] = t
+        for i in range(12):
+            out[i] = xp[i]
+        out[0] = f[F_PDR] + f[F_SHOWN]
+        out[1] = f[F_PDR + 1] + f[F_SHOWN + 1]
+    return t_pch
+
+
 # called as pch_advance(x, t, t_end, tau, c, dep, ins) -> t: compiled, or interpreted while
 # a child compiles it on a cold cache (auv/jit.py)
 pch_advance = BackgroundKernel(_pch_advance, __name__)
 lyapunov_advance = BackgroundKernel(_lyapunov_advance, __name__)
+fused_tick = BackgroundKernel(_fused_tick, __name__, _pch_advance=_pch_advance)
