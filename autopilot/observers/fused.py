@@ -48,11 +48,11 @@ from typing import Sequence
 
 import numpy as np
 
-from auv.vehicle.messages import InsSample, PositionFix, SensorSample
+from auv.vehicle.messages import PositionFix, SensorSample
 
 from .base import COUNTERS, FIX_TYPES, Estimate, History, Ledger, all_finite, take_fix
 from .pch import PCHObserver
-from .predict import (ADVANCE, BLEND, F_GAMMA, F_GAMMA_FIX, F_PDR, F_SHOWN, F_T, F_X, N_FUSED, NO_SAMPLE,
+from .predict import (ADVANCE, BLEND, F_DR, F_GAMMA, F_GAMMA_FIX, F_PDR, F_SHOWN, F_T, F_X, N_FUSED, NO_SAMPLE,
                       fused_tick)
 
 DEAD_RECKONING = ("ins", "model")
@@ -102,8 +102,7 @@ class FusedObserver:
         self._f[F_PDR:F_PDR + 2] = pch._x[:2]               # dead-reckoned position at self.t
         # history of [p_dr (2), Gamma (4)] for latency compensation
         self._hist = History(pch.t, self._f[F_PDR:F_GAMMA + 4], gains.history_s)
-        self._ins_last: InsSample | None = None
-        self._dr = np.array([NO_SAMPLE, 0.0, 0.0])          # [t_meas, position_dr (2)] of _ins_last
+        self._f[F_DR] = NO_SAMPLE                           # no INS sample used for dead reckoning yet
         self._cf = np.array([gains.drift_frame == "body", gains.dead_reckoning == "model", gains.blend_s],
                             dtype=float)
         self._out = np.zeros(12)
@@ -211,17 +210,11 @@ class FusedObserver:
             others = samples
         pch = self.pch
         tau_ok = pch._take(t, others, tau)
-        s_ins = pch.ins                                   # newest INS taken by the PCH observer
-        last = self._ins_last
-        if s_ins is not None and s_ins is not last and (last is None or s_ins.t_meas > last.t_meas) \
-                and all_finite(s_ins.position_dr):
-            self._ins_last = s_ins
-            self._dr = np.array((s_ins.t_meas, *s_ins.position_dr[:2].tolist()), dtype=float)
         # the PCH prediction to t (none if its time went back), dead reckoning, the correction
         # now, and (no fixes) the blend and the output: one compiled call
         kernel_tau, t_end = (pch._book._tau, pch.t) if tau_ok is None else (tau_ok, float(t))
         f, out = self._f, self._out
-        args = (pch._x, pch.t, t_end, kernel_tau, pch._c, pch._dep_m, pch._ins_m, float(t), f, self._dr, self._cf)
+        args = (pch._x, pch.t, t_end, kernel_tau, pch._c, pch._dep_m, pch._ins_m, float(t), f, self._cf)
         if not fixes:
             pch.t = float(fused_tick(*args, ADVANCE | BLEND, out))
             self._hist.append(pch.t, f[F_PDR:F_GAMMA + 4])

@@ -82,7 +82,8 @@ class PCHObserver:
         self.t = float(t0)
         self._ins: InsSample | None = None
         self._depth: DepthSample | None = None
-        self._ins_m = np.array([NO_SAMPLE] + [0.0] * 9)   # t_meas, euler (3), velocity (3), omega (3)
+        # t_meas, euler (3), velocity (3), omega (3), position_dr (2), 1 if position_dr is finite
+        self._ins_m = np.array([NO_SAMPLE] + [0.0] * 12)
         self._dep_m = np.array([NO_SAMPLE, 0.0])          # t_meas, depth
         self.Lambda2 = np.array(gains.Lambda2)
         self.D_o2 = np.array(gains.D_o2)
@@ -133,7 +134,9 @@ class PCHObserver:
                     book.n["rejected_samples"] += 1
                 elif book.take_new(s):
                     self._ins = s
-                    self._ins_m = np.array((s.t_meas, *m), dtype=float)
+                    dr = s.position_dr.ravel().tolist()          # for the fused observer's dead reckoning
+                    dr_ok = len(dr) == 3 and all(map(isfinite, dr))
+                    self._ins_m = np.array((s.t_meas, *m, *(dr[:2] if dr_ok else (0.0, 0.0)), dr_ok), dtype=float)
             elif isinstance(s, DepthSample):
                 if not isfinite(s.depth):
                     book.n["rejected_samples"] += 1

@@ -300,23 +300,24 @@ def _lyapunov_advance(x, t, t_end, tau, c, ins):
 # integral of G dt, row-major), Gamma at t_fix (4), the filter's x = [dp (2), d (2)], the
 # correction shown (2), the part of the fix steps not yet shown (2), the INS origin (its
 # position_dr (2) and p_dr (2) at the first INS used), 1.0 once the origin is set, the
-# correction predicted to now before this tick's fixes (2)
-F_T, F_PDR, F_GAMMA, F_GAMMA_FIX, F_X, F_SHOWN, F_JUMP, F_ORIGIN, F_HAS_ORIGIN, F_BEFORE = (
-    0, 1, 3, 7, 11, 15, 17, 19, 23, 24)
-N_FUSED = 26
+# correction predicted to now before this tick's fixes (2), the INS sample dead reckoning
+# uses: [t_meas (-inf: none), position_dr (2)]
+F_T, F_PDR, F_GAMMA, F_GAMMA_FIX, F_X, F_SHOWN, F_JUMP, F_ORIGIN, F_HAS_ORIGIN, F_BEFORE, F_DR = (
+    0, 1, 3, 7, 11, 15, 17, 19, 23, 24, 26)
+N_FUSED = 29
 ADVANCE, BLEND = 1, 2          # the phases of fused_tick
 
 
 @njit(cache=True, error_model="numpy")
-def _fused_tick(xp, t_pch, t_end, tau, cp, dep, ins, t, f, dr, cf, phases, out):
+def _fused_tick(xp, t_pch, t_end, tau, cp, dep, ins, t, f, cf, phases, out):
     """One tick of the fused observer at time t (``fused``): with ``phases`` & ADVANCE, the PCH
     observer's prediction of x_hat = xp from t_pch to t (``_pch_advance``; cp, dep, ins as
     there), then the dead reckoning from f's time to t,
         Gamma += G dt, G = R(psi_hat) (cf[0] = 1: body-frame drift) or I,
         p_dr = the INS position_dr increments from its origin + the PCH velocity x the sample's
-               age (dr = [t_meas, position_dr (2)] of the newest INS with a finite one, t_meas
-               = -inf without), or p_dr + the PCH position's move (cf[1] = 1: model dead
-               reckoning, or no INS yet),
+               age (the newest INS sample the PCH observer holds with a finite position_dr:
+               ins[10:12], ins[12] = 1), or p_dr + the PCH position's move (cf[1] = 1: model
+               dead reckoning, or no such INS sample yet),
     and the correction predicted to now, dp + (Gamma - Gamma_fix) d (into f's "before"); with
     ``phases`` & BLEND, the blend of the step the fixes of this tick made (a = (t - t_out) /
     blend_s, cf[2] = blend_s), the output x_hat (into ``out``: xp with p_dr + the correction
@@ -333,6 +334,9 @@ def _fused_tick(xp, t_pch, t_end, tau, cp, dep, ins, t, f, dr, cf, phases, out):
             f[g], f[g + 1], f[g + 2], f[g + 3] = f[g] + c * dt, f[g + 1] + -s * dt, f[g + 2] + s * dt, f[g + 3] + c * dt
         else:                                             # G = I
             f[g], f[g + 1], f[g + 2], f[g + 3] = f[g] + dt, f[g + 1] + 0.0 * dt, f[g + 2] + 0.0 * dt, f[g + 3] + dt
+        if ins[12] != 0.0 and ins[0] > f[F_DR]:          # a newer INS sample with a finite position_dr
+            f[F_DR], f[F_DR + 1], f[F_DR + 2] = ins[0], ins[10], ins[11]
+        dr = f[F_DR:F_DR + 3]
         pd0, pd1 = f[F_PDR], f[F_PDR + 1]
         if cf[1] != 0.0 or dr[0] == -math.inf:
             f[F_PDR], f[F_PDR + 1] = pd0 + step0, pd1 + step1
