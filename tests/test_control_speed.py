@@ -146,3 +146,28 @@ def test_a_controller_step_is_well_under_a_control_period():
             best = min(best, (time.process_time() - t0) / len(refs))
         worst = max(worst, best)
     assert worst < 1e-3
+
+
+def test_the_compiled_laws_are_their_interpreted_kernels_bit_for_bit(tmp_path):
+    """Every controller form run with its compiled kernels (the bounded form's step,
+    backstepping's) and with the same kernels run by the interpreter (AUV_JIT=python, as on a
+    cold numba cache while the compile runs in the background): the same outputs bit for bit."""
+    import os
+    import subprocess
+    import sys
+
+    from autopilot.control import bounded_kernel
+    script = tmp_path / "laws.py"
+    script.write_text("import sys, numpy as np\nfrom tests import control_replay as r\n"
+                      "m = r._model()\nnp.savez(sys.argv[1], **r.run_controllers(m, r.controller_inputs()))\n")
+    subprocess.run([sys.executable, str(script), str(tmp_path / "py.npz")], check=True, timeout=300,
+                   cwd=str(ROOT), env={**os.environ, "AUV_JIT": "python", "PYTHONPATH": str(ROOT)})
+    m = control_replay._model()
+    inputs = control_replay.controller_inputs()
+    control_replay.run_controllers(m, inputs[:2])
+    bounded_kernel.bounded_step.wait()                  # compiled from here on (in this process)
+    assert bounded_kernel.bounded_step.fast is bounded_kernel.bounded_step.disp
+    compiled = control_replay.run_controllers(m, inputs)
+    interpreted = dict(np.load(tmp_path / "py.npz"))
+    assert set(compiled) == set(interpreted) and len(compiled["bounded/tau"]) == control_replay.N_STEPS
+    assert [k for k in compiled if not np.array_equal(compiled[k], interpreted[k], equal_nan=True)] == []

@@ -46,14 +46,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from math import hypot, tanh
+from math import tanh
 
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
 from auv.vehicle.model import VehicleModel
 
-from ._scalar import J1_rows, ScalarModel, cos, sin, tan, wrap
+from . import bounded_kernel
+from ._scalar import ScalarModel
 from .base import ControlOutput
 from .underactuated import DOF, UnderactuatedGains
 
@@ -125,6 +126,11 @@ class BoundedUnderactuatedPCH:
         self.k_z = float(s.heave_share * self.authority[2] / q_p)
         self.k_h = float(s.surge_share * self.authority[0] / q_p)
         self._k_theta, self._k_psi = float(self.k_ang[1]), float(self.k_ang[2])
+        sm = self._sm
+        self._kc = bounded_kernel.constants(
+            q_p, q_a, self.k_h, self.k_z, self._k_theta, self._k_psi, s.d_speed, s.d_rate, s.beta,
+            self._N_max, self.munk, self.m_u, self.Y_vv, s.u_min, s.u_max, s.r_min, s.r_max, sm.WB,
+            (sm.xw, sm.yw, sm.zw), self._da, self._mask_t, self.model.M)
 
     def set_stiffness(self, q_pos: float, q_ang: float) -> None:
         """New q_pos, q_ang from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG); the bounds
@@ -153,7 +159,7 @@ class BoundedUnderactuatedPCH:
         """Bounded potential gradient on floats (NED position part, then the three angles)."""
         q_p, q_a = self.k.q_pos, self.k.q_ang
         k_h, k_z, k_t, k_p = self.k_h, self.k_z, self._k_theta, self._k_psi
-        n = hypot(e[0], e[1])
+        n = math.sqrt(e[0] * e[0] + e[1] * e[1])
         if n > 1e-9:
             c = q_p * k_h * tanh(n / k_h)
             g0, g1 = c * e[0] / n, c * e[1] / n
@@ -166,7 +172,7 @@ class BoundedUnderactuatedPCH:
         """sum q k^2 log cosh(e / k) on floats."""
         q_p, q_a = self.k.q_pos, self.k.q_ang
         k_h, k_z, k_t, k_p = self.k_h, self.k_z, self._k_theta, self._k_psi
-        v = q_p * k_h ** 2 * _logcosh(hypot(e[0], e[1]) / k_h) + q_p * k_z ** 2 * _logcosh(e[2] / k_z)
+        v = q_p * k_h ** 2 * _logcosh(math.sqrt(e[0] * e[0] + e[1] * e[1]) / k_h) + q_p * k_z ** 2 * _logcosh(e[2] / k_z)
         v += 0.5 * q_a * e[3] ** 2
         v += q_a * (k_t * k_t) * _logcosh(e[4] / k_t) + q_a * (k_p * k_p) * _logcosh(e[5] / k_p)
         return v
@@ -181,33 +187,14 @@ class BoundedUnderactuatedPCH:
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
-        """One step on floats (``_scalar``)."""
-        sm, s = self._sm, self.s
-        x, y, z, phi, theta, psi = eta.tolist()
-        n = nu.tolist()
-        d = ref.eta.tolist()
-        e = [x - d[0], y - d[1], z - d[2], wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])]
-        self.u_ok = u_ok = self._speed_cap(n[1])
-        self.r_ok = r_ok = self._rate_cap(n[0])
-        w0, w1, w2, w3, w4, w5 = self._grad(e)
-        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi)
-        # roll-decoupled: the errors map through J at phi = 0 (cos 0 = 1, sin 0 = 0)
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(1.0, 0.0, ct, st, cp, sp)
-        tt = tan(theta)
-        JTw = (r00 * w0 + r10 * w1 + r20 * w2, r01 * w0 + r11 * w1 + r21 * w2,
-               r02 * w0 + r12 * w1 + r22 * w2, w3, w4, tt * w3 + 1.0 / ct * w5)
-        g, da = sm.g(cf, sf, ct, st), self._da
-        tau = [g[i] - da[i] * n[i] - JTw[i] for i in range(6)]
-        over = abs(n[0]) - u_ok
-        if over > 0:                     # speed governor: extra surge damping above the cap
-            tau[0] -= s.d_speed * over * (1.0 if n[0] > 0 else -1.0)
-        over_r = abs(n[5]) - r_ok
-        if over_r > 0:                   # turn-rate governor: extra yaw damping above the cap
-            tau[5] -= s.d_rate * over_r * (1.0 if n[5] > 0 else -1.0)
-        mask = self._mask_t
-        H_s = 0.5 * sm.xMx(n) + self._potential(e)
-        return ControlOutput(tau=np.array([tau[i] * mask[i] for i in range(6)]), H_s=H_s, eta_d=ref.eta,
-                             extra={"u_ok": u_ok, "r_ok": r_ok})
+        """One step: one call of the compiled ``bounded_kernel.bounded_step`` (eq 5.15 with the
+        bounded potential, the governors, H_s)."""
+        o = np.empty(9)
+        bounded_kernel.bounded_step(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
+                                    np.ascontiguousarray(ref.eta, dtype=float), self._kc, o)
+        H_s, u_ok, r_ok = o[6:].tolist()
+        self.u_ok, self.r_ok = u_ok, r_ok
+        return ControlOutput(tau=o[:6], H_s=H_s, eta_d=ref.eta, extra={"u_ok": u_ok, "r_ok": r_ok})
 
     def applied(self, tau: np.ndarray) -> None:
         """The law keeps no memory of the applied force."""

@@ -19,8 +19,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
-from dataclasses import dataclass
-from typing import Callable, Iterable, Protocol, Sequence, runtime_checkable
+from typing import Callable, Iterable, NamedTuple, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -34,8 +33,10 @@ COUNTERS = ("rejected_samples", "rejected_fixes", "out_of_order", "duplicates",
             "time_backwards", "bad_tau", "deferred_dropped")
 
 
-@dataclass(frozen=True)
-class Estimate:
+class Estimate(NamedTuple):
+    """An observer's output (a named tuple: built on every tick, at a third of a frozen
+    dataclass's cost)."""
+
     t: float
     eta: np.ndarray          # (6,) NED position and Euler angles
     nu: np.ndarray           # (6,) body velocities
