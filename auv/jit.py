@@ -2,15 +2,17 @@
 
 numba compiles the plant's kernel (``plant_sim.integrator._plant_step`` with ``_deriv``) in
 about 13 s on the 2-core machine when its cache is empty (``__pycache__`` next to the sources,
-or NUMBA_CACHE_DIR), and the observers' predictions (``autopilot.observers.predict``) in 2-4 s
-each: the first run after an install, or after an upgrade of numba. Instead of waiting,
+or NUMBA_CACHE_DIR), the observers' (``autopilot.observers.predict``) and the bounded law's
+(``autopilot.control.bounded_kernel``) in 2-8 s each, about 35 s for a closed-loop run's
+kernels: the first run after an install, or after an upgrade of numba. Instead of waiting,
 
 - the caller runs the kernel's own Python code (the function numba compiles, run by the
   interpreter on the same float64 values, with the same operations in the same order: the same
   rows bit for bit, ``tests/test_plant_jit.py``; 7.6 ms for a tick's 4 steps on the 2-core
   machine, about 100x the compiled kernel, so a run goes at about 2.6x real time meanwhile);
 - a child process (``python -m auv.jit``, given the call's numba signature) compiles
-  the kernel into the cache;
+  the kernel into the cache; one child at a time per process, in the order the kernels were
+  first called (the plant's, then the observer's and the law's in a closed-loop run);
 - when it is done, the compiled kernel is loaded from the cache and used from the next call
   on. A warm cache is loaded at the first call, as before.
 
@@ -88,11 +90,42 @@ def _load_cached(disp: Any, sig: tuple) -> bool:
         return False
 
 
+class _CompileQueue:
+    """This process's kernels waiting for a background compile: one child at a time (each
+    child imports numba and compiles alone; several at once on the 2-core machine would slow
+    the run they compile for, and each other)."""
+
+    def __init__(self) -> None:
+        self.running: BackgroundKernel | None = None
+        self.waiting: list[BackgroundKernel] = []
+
+    def busy(self) -> bool:
+        r = self.running
+        return r is not None and r._child is not None and r._child.poll() is None
+
+    def submit(self, kernel: BackgroundKernel) -> None:
+        self.waiting.append(kernel)
+        self.pump()
+
+    def pump(self) -> None:
+        """Start the next waiting kernel's child if none is compiling."""
+        while self.waiting and not self.busy():
+            k = self.waiting.pop(0)
+            if k._start(k._sig):
+                self.running = k
+            else:
+                k._no_child = True                        # it compiles in the process instead
+
+
+_QUEUE = _CompileQueue()
+
+
 class BackgroundKernel:
     """A compiled function (numba dispatcher ``disp`` with ``cache=True``) called as
     ``kernel(*args)``: compiled when its cache is warm, else interpreted while a child process
-    compiles it (see the module doc). One per kernel and process: the dispatcher and its
-    cache are the process's anyway."""
+    compiles it (see the module doc; one child at a time per process, in the order the kernels
+    were first called). One per kernel and process: the dispatcher and its cache are the
+    process's anyway."""
 
     def __init__(self, disp: Any, module: str, **callees: Any) -> None:
         self.disp = disp
@@ -100,7 +133,9 @@ class BackgroundKernel:
         self.callees = callees
         self.fast: Callable | None = None                 # the compiled kernel, once in use
         self._py: Callable | None = None
+        self._sig: tuple | None = None
         self._child: subprocess.Popen | None = None
+        self._no_child = False
         self._log: Any = None
         self.switched_at: float | None = None   # s from the first call until the compiled one is in use
         self._t0 = 0.0
@@ -122,9 +157,16 @@ class BackgroundKernel:
             if m == "python":
                 return self._py(*args)
             sig = _signature(self.disp, args)
-            if m == "wait" or _load_cached(self.disp, sig) or not self._start(sig):
+            if m == "wait" or _load_cached(self.disp, sig):
                 return self._use_compiled(args)
-        if self._child is not None and self._child.poll() is not None:
+            self._sig = sig
+            _QUEUE.submit(self)
+        elif self._child is not None:
+            if self._child.poll() is not None:
+                return self._use_compiled(args)
+        elif mode() != "python":
+            _QUEUE.pump()                                 # started when the one before is done
+        if self._no_child:
             return self._use_compiled(args)
         return self._py(*args)
 
@@ -160,12 +202,16 @@ class BackgroundKernel:
         return y
 
     def wait(self) -> None:
-        """Block until the compiled kernel is the one in use (after at least one call)."""
+        """Block until the compiled kernel is the one in use (after at least one call): its
+        child's compile, or, while it waits for another kernel's, the compile in this process
+        at the next call."""
         if self.fast is None and self._child is not None:
             self._child.wait()
             self.fast = self.disp
             self.switched_at = time.perf_counter() - self._t0
         if self.fast is None and self._py is not None and mode() != "python":
+            if self in _QUEUE.waiting:
+                _QUEUE.waiting.remove(self)
             self.fast = self.disp
 
     def _reap(self) -> None:

@@ -136,23 +136,16 @@ def pytest_configure(config) -> None:
 
 
 def warm_kernels() -> None:
-    """Compile the plant kernel and the observers' predictions into numba's cache before any
-    test (about 20 s on a fresh clone, 1-2 s when they are there already): otherwise on a
-    cold cache every process of the first tests would interpret them while its own child
-    compiles them (auv/jit.py), and tests/test_plant_jit.py tests that path on a cache of its
-    own."""
+    """Compile the kernels of a closed-loop run (the plant's, the observers', the bounded
+    law's: auv/batch/warm.py) into numba's cache before any test (about 30 s on a fresh clone,
+    1-2 s when they are there already): otherwise on a cold cache every process of the first
+    tests would interpret them while its own child compiles them (auv/jit.py), and
+    tests/test_plant_jit.py tests that path on a cache of its own."""
     import os
     import subprocess
     import sys
-    subprocess.run([sys.executable, "-c", "import numpy as np; from plant_sim import Plant; "
-                    "from auv.vehicle.model import VehicleModel, load_vehicle; "
-                    "from autopilot.observers.pch import PCHObserver, PCHObserverGains; "
-                    "from autopilot.observers.lyapunov import LyapunovObserver, LyapunovGains; "
-                    f"m = VehicleModel(load_vehicle({str(MARES)!r})); Plant(m).step(np.zeros(4)); "
-                    "z = np.zeros(6); PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z); "
-                    "LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)"],
-                   env={**os.environ, "AUV_JIT": "wait"}, check=True, timeout=600,
-                   cwd=str(ROOT))
+    subprocess.run([sys.executable, "-m", "auv.batch.warm"], env={**os.environ, "AUV_JIT": "wait"},
+                   check=True, timeout=600, cwd=str(ROOT))
 
 
 def pytest_collection_modifyitems(items) -> None:

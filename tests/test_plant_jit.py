@@ -111,3 +111,51 @@ def test_a_bad_mode_is_a_clear_error(monkeypatch):
     monkeypatch.setenv("AUV_JIT", "sometimes")
     with pytest.raises(ValueError, match="AUV_JIT must be one of background, wait, python"):
         jit.mode()
+
+
+QUEUE = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+from autopilot.observers.pch import PCHObserver, PCHObserverGains
+from autopilot.observers.predict import lyapunov_advance, pch_advance
+from auv.vehicle.messages import InsSample
+from auv.vehicle.model import VehicleModel, load_vehicle
+m = VehicleModel(load_vehicle(sys.argv[1] + "/configs/vehicles/mares.yaml"))
+eta0, nu0 = np.array([0.0, 0, 5, 0.05, 0.02, 0.3]), np.array([1.0, 0.05, 0, 0, 0, 0.01])
+obs = [PCHObserver(m, PCHObserverGains(), eta0, nu0), LyapunovObserver(m, LyapunovGains(), eta0, nu0)]
+kernels = (pch_advance, lyapunov_advance)
+tau = np.array([4.0, 0, 1.0, 0, 0.2, 0.1])
+rows, most_children, t, k, t0 = [], 0, 0.0, 0, time.monotonic()
+n = int(sys.argv[2])
+while (k < n if n else any(kn.fast is None for kn in kernels)) and time.monotonic() - t0 < 300:
+    t += 0.02
+    k += 1
+    s = [InsSample(t, t, np.array([0.0, 0.01, 0.3]), np.zeros(3), np.array([1.0, 0, 0]), np.zeros(3))]
+    for o in obs:
+        e = o.update(t, s, tau)
+        rows.append(np.r_[e.eta, e.nu])
+    most_children = max(most_children, sum(kn._child is not None and kn._child.poll() is None for kn in kernels))
+np.save(sys.argv[3], np.array(rows))
+print(json.dumps({"ticks": k, "switched": [kn.fast is not None for kn in kernels],
+                  "started": [kn._child is not None for kn in kernels], "most_children": most_children}))
+"""
+
+
+def test_kernels_on_a_cold_cache_compile_one_at_a_time(tmp_path, cold_cache):
+    """Two kernels first called in the same tick on an empty cache (the PCH and Lyapunov
+    observers' predictions): one compile child at a time, both switch to their compiled
+    kernel, and the estimates across both switches are those of the interpreted kernels."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cold_cache)}
+    r = subprocess.run([sys.executable, "-c", QUEUE, str(ROOT), "0", str(tmp_path / "bg.npy")],
+                       env={**env, "AUV_JIT": "background"}, capture_output=True, text=True,
+                       timeout=600, cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    bg = json.loads(r.stdout.strip().splitlines()[-1])
+    assert bg["switched"] == [True, True] and bg["started"] == [True, True] and bg["most_children"] == 1
+    r = subprocess.run([sys.executable, "-c", QUEUE, str(ROOT), str(bg["ticks"]), str(tmp_path / "py.npy")],
+                       env={**env, "AUV_JIT": "python"}, capture_output=True, text=True, timeout=600,
+                       cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert np.array_equal(np.load(tmp_path / "bg.npy"), np.load(tmp_path / "py.npy"))

@@ -7,7 +7,6 @@ import math
 import os
 import socket
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -20,24 +19,17 @@ try:                                   # a Dask worker plugin when distributed i
 except ImportError:                    # pragma: no cover - serial mode needs no Dask
     WorkerPlugin = object              # type: ignore[misc,assignment]
 
-_VEHICLE = Path(__file__).resolve().parents[3] / "configs" / "vehicles" / "mares.yaml"
 
 
 def warm_numba() -> float:
-    """Import the integrator (loads numba's on-disk cache or compiles) and run a few plant
-    steps, so that runs on this process do not pay for it: on a cold cache it waits for the
-    compiled kernel (auv/jit.py), as a worker's runs would rather not be interpreted.
-    Returns the seconds it took."""
+    """Import the closed-loop stack and compile (or load from the cache) the kernels its runs
+    call (``auv.batch.warm``), so that runs on this process do not pay for it: on a cold cache
+    it waits for the compiled kernels (auv/jit.py), as a worker's runs would rather not be
+    interpreted. Returns the seconds it took."""
     t0 = time.perf_counter()
-    from plant_sim.plant import Plant
-    from auv.vehicle.model import VehicleModel, load_vehicle
     import auv.batch.closed_loop  # noqa: F401  (the autopilot stack, imported once per process)
-    plant = Plant(VehicleModel(load_vehicle(_VEHICLE)), dt=0.005)
-    plant.reset()
-    for _ in range(5):
-        plant.step(np.zeros(plant.n_u))
-    from plant_sim.integrator import plant_kernel
-    plant_kernel.wait()
+    from auv.batch.warm import compile_kernels
+    compile_kernels()
     return time.perf_counter() - t0
 
 

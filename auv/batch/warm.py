@@ -1,0 +1,53 @@
+"""Compile (or load from numba's cache) the kernels a closed-loop run calls, before it starts:
+the plant step, the observers' predictions (PCH, fused, Lyapunov) and the bounded law's step.
+For processes whose runs would rather not start interpreted: campaign workers, and the test
+session (on a cold cache, once for all its processes). Not needed elsewhere: on a cold cache
+each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.yaml"
+
+
+def compile_kernels(vehicle: Path = VEHICLE) -> float:
+    """Call each kernel once and wait until its compiled form is in use; the seconds it took."""
+    t0 = time.perf_counter()
+    from autopilot.control import bounded_kernel
+    from autopilot.control.underactuated import UnderactuatedGains
+    from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
+    from autopilot.guidance.trajectories import Reference
+    from autopilot.observers import predict
+    from autopilot.observers.fused import FusedObserver
+    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+    from autopilot.observers.pch import PCHObserver, PCHObserverGains
+    from auv.vehicle.model import VehicleModel, load_vehicle
+    from plant_sim.integrator import plant_kernel
+    from plant_sim.plant import Plant
+    m = VehicleModel(load_vehicle(vehicle))
+    plant = Plant(m, dt=0.005)
+    plant.reset()
+    for _ in range(5):
+        plant.step(np.zeros(plant.n_u))
+    z = np.zeros(6)
+    PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
+    FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
+    LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
+    law = BoundedUnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
+    law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+    for k in (plant_kernel, predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
+              bounded_kernel.bounded_step):
+        k.wait()
+    # each kernel once more: the ones that waited in the queue compile here
+    PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
+    FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
+    LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
+    law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    print(f"kernels ready in {compile_kernels():.1f} s")
