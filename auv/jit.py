@@ -11,8 +11,8 @@ kernels: the first run after an install, or after an upgrade of numba. Instead o
   rows bit for bit, ``tests/test_plant_jit.py``; 7.6 ms for a tick's 4 steps on the 2-core
   machine, about 100x the compiled kernel, so a run goes at about 2.6x real time meanwhile);
 - a child process (``python -m auv.jit``, given the call's numba signature) compiles
-  the kernel into the cache; one child at a time per process, in the order the kernels were
-  first called (the plant's, then the observer's and the law's in a closed-loop run);
+  the kernel into the cache; one child at a time per process, the plant's first (its
+  interpreted step is the slowest), then the others in the order of their first calls;
 - when it is done, the compiled kernel is loaded from the cache and used from the next call
   on. A warm cache is loaded at the first call, as before.
 
@@ -93,7 +93,10 @@ def _load_cached(disp: Any, sig: tuple) -> bool:
 class _CompileQueue:
     """This process's kernels waiting for a background compile: one child at a time (each
     child imports numba and compiles alone; several at once on the 2-core machine would slow
-    the run they compile for, and each other)."""
+    the run they compile for, and each other). A kernel joins at its first call and its child
+    may start from its next call on, so the kernels first called in the same tick are all
+    there to choose from: the lowest ``priority`` first (the plant's: its interpreted step is
+    the slowest), then in first-call order."""
 
     def __init__(self) -> None:
         self.running: BackgroundKernel | None = None
@@ -103,14 +106,11 @@ class _CompileQueue:
         r = self.running
         return r is not None and r._child is not None and r._child.poll() is None
 
-    def submit(self, kernel: BackgroundKernel) -> None:
-        self.waiting.append(kernel)
-        self.pump()
-
     def pump(self) -> None:
         """Start the next waiting kernel's child if none is compiling."""
         while self.waiting and not self.busy():
-            k = self.waiting.pop(0)
+            k = min(self.waiting, key=lambda w: w.priority)
+            self.waiting.remove(k)
             if k._start(k._sig):
                 self.running = k
             else:
@@ -123,12 +123,13 @@ _QUEUE = _CompileQueue()
 class BackgroundKernel:
     """A compiled function (numba dispatcher ``disp`` with ``cache=True``) called as
     ``kernel(*args)``: compiled when its cache is warm, else interpreted while a child process
-    compiles it (see the module doc; one child at a time per process, in the order the kernels
-    were first called). One per kernel and process: the dispatcher and its cache are the
-    process's anyway."""
+    compiles it (see the module doc; one child at a time per process, ``priority`` 0 before 1,
+    then in the order the kernels were first called). One per kernel and process: the
+    dispatcher and its cache are the process's anyway."""
 
-    def __init__(self, disp: Any, module: str, **callees: Any) -> None:
+    def __init__(self, disp: Any, module: str, priority: int = 1, **callees: Any) -> None:
         self.disp = disp
+        self.priority = priority
         self.module = module                              # imported by the child
         self.callees = callees
         self.fast: Callable | None = None                 # the compiled kernel, once in use
@@ -160,7 +161,7 @@ class BackgroundKernel:
             if m == "wait" or _load_cached(self.disp, sig):
                 return self._use_compiled(args)
             self._sig = sig
-            _QUEUE.submit(self)
+            _QUEUE.waiting.append(self)                   # its child may start from the next call
         elif self._child is not None:
             if self._child.poll() is not None:
                 return self._use_compiled(args)

@@ -26,21 +26,27 @@ t_proc = psutil.Process().create_time()
 from pathlib import Path
 sys.path.insert(0, sys.argv[1])
 import plant_sim.integrator as I
+from auv.jit import BackgroundKernel
 k = I.plant_kernel
-first = []
-orig = type(k).__call__
+first = []                        # the first plant step
+first_call = {}                   # kernel -> s from the process's creation to its first call
+orig = BackgroundKernel.__call__
 def timed(self, *a):
+    first_call.setdefault(self, time.time() - t_proc)
     y = orig(self, *a)
-    if not first:
+    if not first and self is k:
         first.append(time.time() - t_proc)
     return y
-type(k).__call__ = timed
+BackgroundKernel.__call__ = timed
 from auv.scenario import load_scenario
 from auv.batch.closed_loop import run_closed_loop
 sc = load_scenario(Path(sys.argv[2]))
 r = run_closed_loop(sc, duration=float(sys.argv[3]))
 end = time.time() - t_proc
+switches = [t + kn.switched_at for kn, t in first_call.items() if kn.switched_at is not None]
 print(json.dumps({"first_step_s": first[0], "run_end_s": end, "switched_after_s": k.switched_at,
+                  "kernels": len(first_call), "compiled": len(switches),
+                  "all_compiled_s": max(switches) if len(switches) == len(first_call) else None,
                   "rms": float(r.metrics["rms_pos_error_m"]) if hasattr(r, "metrics") else None}))
 """
 
@@ -64,8 +70,8 @@ def main() -> None:
     from rich.table import Table
     con = Console()
     t = Table(title=f"cold start: {args.scenario.name}, {args.duration:g} s in-process, empty numba cache")
-    for c in ("run", "first plant step [s]", "compiled kernel from [s after the first step]",
-              "run done [s]"):
+    for c in ("run", "first plant step [s]", "compiled plant kernel from [s after the first step]",
+              "kernels compiled in the run, all by [s]", "run done [s]"):
         t.add_column(c, justify="left" if c == "run" else "right")
     for i in range(args.repeat):
         for mode in ("wait", "background"):
@@ -73,9 +79,10 @@ def main() -> None:
                 cold = run(mode, cache, args.scenario, args.duration)
                 warm = run(mode, cache, args.scenario, args.duration)
             for label, r in (("cold", cold), ("warm", warm)):
-                sw = r["switched_after_s"]
+                sw, al = r["switched_after_s"], r["all_compiled_s"]
                 t.add_row(f"{mode}, {label}", f"{r['first_step_s']:.1f}",
-                          "-" if sw is None else f"{sw:.1f}", f"{r['run_end_s']:.1f}")
+                          "-" if sw is None else f"{sw:.1f}", f"{r['compiled']} of {r['kernels']}" + ("" if al is None else f", {al:.1f}"),
+                          f"{r['run_end_s']:.1f}")
             con.print(f"[{i + 1}/{args.repeat}] {mode}: cold {cold}, warm {warm}")
     con.print(t)
 

@@ -381,7 +381,7 @@ def _plant_step(x0, u, b0, V_c, noise, row, gm, P, h, deriv_only, nsteps):
 # What Python calls: the compiled _plant_step, or on a cold numba cache its interpreted code
 # while a child process compiles it (auv/jit.py; the same rows bit for bit). One per
 # process, as the dispatcher itself.
-plant_kernel = BackgroundKernel(_plant_step, __name__, _deriv=_deriv)
+plant_kernel = BackgroundKernel(_plant_step, __name__, priority=0, _deriv=_deriv)
 
 
 def plant_step(x: np.ndarray, u: np.ndarray, b: np.ndarray, V_c: np.ndarray, noise: np.ndarray,

@@ -56,7 +56,7 @@ while True:
     u = rng.normal(0.0, 20.0, 4)
     Y = p.advance(u, 4)
     X.append(Y[:, :p.x.size].copy())
-    if k == 0:
+    if k <= 1:                     # its child starts at the second call (auv/jit.py's queue)
         child_busy.append(plant_kernel._child is not None and plant_kernel._child.poll() is None)
     k += 1
     if plant_kernel.fast is not None:
@@ -67,7 +67,7 @@ while True:
         break
 np.save(sys.argv[3], np.concatenate(X))
 print(json.dumps({"calls": k, "switched": plant_kernel.fast is not None,
-                  "child_busy_at_first_step": child_busy[0],
+                  "child_busy_at_second_step": child_busy[1],
                   "child_pid": plant_kernel._child.pid if plant_kernel._child else None,
                   "switched_after_s": plant_kernel.switched_at}))
 """
@@ -81,8 +81,8 @@ def cold_cache(tmp_path):
 
 
 def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path, cold_cache):
-    """Empty NUMBA_CACHE_DIR: the first advance returns while the child still compiles; the
-    compiled kernel takes over; the rows across the switch are those of a run with the
+    """Empty NUMBA_CACHE_DIR: the first advances return while the child still compiles (it
+    starts at the second); the compiled kernel takes over; the rows across the switch are those of a run with the
     compiled kernel from the start; the cache is written; the child is gone at exit."""
     import psutil
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cold_cache)}
@@ -91,7 +91,7 @@ def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path
                        timeout=600, cwd=str(ROOT))
     assert r.returncode == 0, r.stderr[-3000:]
     bg = json.loads(r.stdout.strip().splitlines()[-1])
-    assert bg["child_busy_at_first_step"] and bg["switched"] and bg["switched_after_s"] > 0
+    assert bg["child_busy_at_second_step"] and bg["switched"] and bg["switched_after_s"] > 0
     assert bg["calls"] > 51                         # interpreted steps, then 51 compiled calls
     assert not psutil.pid_exists(bg["child_pid"]) or \
         psutil.Process(bg["child_pid"]).status() == psutil.STATUS_ZOMBIE
