@@ -24,6 +24,8 @@ from numba import njit
 
 from auv.jit import BackgroundKernel
 
+from .kernel_terms import xMx
+
 _DA, _MASK, _M = 21, 27, 33
 N_CONST = 69
 _LOG2 = math.log(2.0)
@@ -127,33 +129,17 @@ def _bounded_step(eta, nu, d, c, out):
     over = abs(n5) - r_ok
     if over > 0:                                       # turn-rate governor
         t5 -= d_rate * over * (1.0 if n5 > 0 else -1.0)
-    # x^T M x as (x^T M) x, each column's sum over M's non-zero entries, left to right
-    xMx = 0.0
-    for j in range(6):
-        acc = 0.0
-        first = True
-        for i in range(6):
-            m = c[_M + 6 * i + j]
-            if m != 0.0:
-                if first:
-                    acc = m * nu[i]
-                    first = False
-                else:
-                    acc = acc + m * nu[i]
-        if j == 0:
-            xMx = acc * n0
-        else:
-            xMx = xMx + acc * nu[j]
+    xMx_ = xMx(c, _M, nu)                             # x^T M x as (x^T M) x
     V = q_p * k_h ** 2 * _logcosh(nh / k_h) + q_p * k_z ** 2 * _logcosh(e2 / k_z)
     V += 0.5 * q_a * e3 ** 2
     V += q_a * (k_t * k_t) * _logcosh(e4 / k_t) + q_a * (k_p * k_p) * _logcosh(e5 / k_p)
     mk = _MASK
     out[0], out[1], out[2] = t0 * c[mk], t1 * c[mk + 1], t2 * c[mk + 2]
     out[3], out[4], out[5] = t3 * c[mk + 3], t4 * c[mk + 4], t5 * c[mk + 5]
-    out[6] = 0.5 * xMx + V
+    out[6] = 0.5 * xMx_ + V
     out[7], out[8] = u_ok, r_ok
 
 
 # called as bounded_step(eta, nu, d, c, out): compiled, or interpreted while a child compiles
 # it on a cold cache (auv/jit.py)
-bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh)
+bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, xMx=xMx)
