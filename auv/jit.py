@@ -3,7 +3,7 @@
 numba compiles the plant's kernel (``plant_sim.integrator._plant_step`` with ``_deriv``) in
 about 13 s on the 2-core machine when its cache is empty (``__pycache__`` next to the sources,
 or NUMBA_CACHE_DIR), the observers' (``autopilot.observers.predict``) and the bounded law's
-(``autopilot.control.bounded_kernel``) in 2-8 s each, about 35 s for a closed-loop run's
+(``autopilot.control.underactuated_kernel``) in 2-8 s each, about 35 s for a closed-loop run's
 kernels: the first run after an install, or after an upgrade of numba. Instead of waiting,
 
 - the caller runs the kernel's own Python code (the function numba compiles, run by the

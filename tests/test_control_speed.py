@@ -150,13 +150,13 @@ def test_a_controller_step_is_well_under_a_control_period():
 
 def test_the_compiled_laws_are_their_interpreted_kernels_bit_for_bit(tmp_path):
     """Every controller form run with its compiled kernels (the chapter 4 PCH laws' step, the
-    bounded form's, backstepping's) and with the same kernels run by the interpreter (AUV_JIT=python, as on a
+    underactuated law's in both forms, backstepping's) and with the same kernels run by the interpreter (AUV_JIT=python, as on a
     cold numba cache while the compile runs in the background): the same outputs bit for bit."""
     import os
     import subprocess
     import sys
 
-    from autopilot.control import bounded_kernel, pch_kernel
+    from autopilot.control import pch_kernel, underactuated_kernel
     script = tmp_path / "laws.py"
     script.write_text("import sys, numpy as np\nfrom tests import control_replay as r\n"
                       "m = r._model()\nnp.savez(sys.argv[1], **r.run_controllers(m, r.controller_inputs()))\n")
@@ -165,7 +165,7 @@ def test_the_compiled_laws_are_their_interpreted_kernels_bit_for_bit(tmp_path):
     m = control_replay._model()
     inputs = control_replay.controller_inputs()
     control_replay.run_controllers(m, inputs[:2])
-    for kernel in (bounded_kernel.bounded_step, pch_kernel.pch_step):
+    for kernel in (underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
         kernel.wait()                                   # compiled from here on (in this process)
         assert kernel.fast is kernel.disp
     compiled = control_replay.run_controllers(m, inputs)

@@ -16,7 +16,6 @@ from typing import Callable
 
 import numpy as np
 
-from auv.vehicle.kinematics import J1_rows  # noqa: F401  (the laws take it from here)
 from auv.vehicle.model import VehicleModel
 
 cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2

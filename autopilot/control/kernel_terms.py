@@ -1,4 +1,4 @@
-"""Model terms the compiled laws share (``bounded_kernel``, ``pch_kernel``), on float64 arrays:
+"""Model terms the compiled laws share (``underactuated_kernel``, ``pch_kernel``), on float64 arrays:
 the sums of ``_scalar``'s generated straight-line code, over a constant matrix's non-zero
 entries, left to right from the first term (so they are that code's values bit for bit).
 A 6 x 6 matrix is passed as 36 row-major entries of the constants array c from offset o."""

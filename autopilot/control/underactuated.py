@@ -25,7 +25,7 @@ import numpy as np
 from autopilot.guidance.trajectories import Reference
 from auv.vehicle.model import VehicleModel
 
-from ._scalar import J1_rows, ScalarModel, cos, sin, tan, wrap
+from . import underactuated_kernel
 from .base import ControlOutput
 
 DOF = {"surge": 0, "sway": 1, "heave": 2, "roll": 3, "pitch": 4, "yaw": 5}
@@ -62,41 +62,28 @@ class UnderactuatedPCH:
         self.actuated = tuple(self.idx)
         self._mask = np.zeros(6)
         self._mask[self.idx] = 1.0
-        self._sm = ScalarModel(model)
-        self._mask_t = tuple(self._mask.tolist())
-        self._da = tuple(float(v) for v in gains.D_a)
-        self._qp, self._qa = float(gains.q_pos), float(gains.q_ang)
+        self._set_constants()
+
+    def _set_constants(self) -> None:
+        m = self.model
+        self._c = underactuated_kernel.thesis_constants(float(self.k.q_pos), float(self.k.q_ang), float(m.WB),
+                                                        m.rW, self.k.D_a, self._mask, m.M)
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
-        """``ref.eta`` is the desired pose with the LOS attitude (guidance.LOSGuidance).
-        On floats (``_scalar``)."""
-        sm = self._sm
-        eta_d = ref.eta
-        x, y, z, phi, theta, psi = eta.tolist()
-        n = nu.tolist()
-        d = eta_d.tolist()
-        e = [x - d[0], y - d[1], z - d[2], wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])]
-        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi)
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)
-        q_p, q_a = self._qp, self._qa
-        w0, w1, w2 = q_p * e[0], q_p * e[1], q_p * e[2]                   # Q_hat eta_t
-        w3, w4, w5 = q_a * e[3], q_a * e[4], q_a * e[5]
-        tt = tan(theta)
-        JTw = (r00 * w0 + r10 * w1 + r20 * w2, r01 * w0 + r11 * w1 + r21 * w2,
-               r02 * w0 + r12 * w1 + r22 * w2, w3,
-               sf * tt * w3 + cf * w4 + sf / ct * w5, cf * tt * w3 - sf * w4 + cf / ct * w5)
-        g, da, mask = sm.g(cf, sf, ct, st), self._da, self._mask_t
-        # eq 5.15; the G1-perp rows are dropped
-        tau = np.array([(g[i] - da[i] * n[i] - JTw[i]) * mask[i] for i in range(6)])
-        H_s = 0.5 * sm.xMx(n) + 0.5 * sum([(e[i] * (q_p if i < 3 else q_a)) * e[i] for i in range(6)])
-        return ControlOutput(tau=tau, H_s=H_s, eta_d=eta_d)
+        """``ref.eta`` is the desired pose with the LOS attitude (guidance.LOSGuidance). One call
+        of the compiled ``underactuated_kernel.thesis_step``."""
+        o = np.empty(7)
+        f64 = np.ascontiguousarray
+        underactuated_kernel.thesis_step(f64(eta, dtype=float), f64(nu, dtype=float),
+                                         f64(ref.eta, dtype=float), self._c, o)
+        return ControlOutput(tau=o[:6], H_s=float(o[6]), eta_d=ref.eta)
 
     def set_stiffness(self, q_pos: float, q_ang: float) -> None:
         """New q_pos, q_ang of eq 5.13 from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG)."""
         self.k = replace(self.k, q_pos=float(q_pos), q_ang=float(q_ang))
         self.Q_hat = np.diag([self.k.q_pos] * 3 + [self.k.q_ang] * 3)
-        self._qp, self._qa = self.k.q_pos, self.k.q_ang
+        self._set_constants()
 
     def applied(self, tau: np.ndarray) -> None:
         """The law keeps no memory of the applied force."""

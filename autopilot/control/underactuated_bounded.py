@@ -53,7 +53,7 @@ import numpy as np
 from autopilot.guidance.trajectories import Reference
 from auv.vehicle.model import VehicleModel
 
-from . import bounded_kernel
+from . import underactuated_kernel
 from ._scalar import ScalarModel
 from .base import ControlOutput
 from .underactuated import DOF, UnderactuatedGains
@@ -127,7 +127,7 @@ class BoundedUnderactuatedPCH:
         self.k_h = float(s.surge_share * self.authority[0] / q_p)
         self._k_theta, self._k_psi = float(self.k_ang[1]), float(self.k_ang[2])
         sm = self._sm
-        self._kc = bounded_kernel.constants(
+        self._kc = underactuated_kernel.constants(
             q_p, q_a, self.k_h, self.k_z, self._k_theta, self._k_psi, s.d_speed, s.d_rate, s.beta,
             self._N_max, self.munk, self.m_u, self.Y_vv, s.u_min, s.u_max, s.r_min, s.r_max, sm.WB,
             (sm.xw, sm.yw, sm.zw), self._da, self._mask_t, self.model.M)
@@ -187,10 +187,10 @@ class BoundedUnderactuatedPCH:
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
-        """One step: one call of the compiled ``bounded_kernel.bounded_step`` (eq 5.15 with the
+        """One step: one call of the compiled ``underactuated_kernel.bounded_step`` (eq 5.15 with the
         bounded potential, the governors, H_s)."""
         o = np.empty(9)
-        bounded_kernel.bounded_step(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
+        underactuated_kernel.bounded_step(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
                                     np.ascontiguousarray(ref.eta, dtype=float), self._kc, o)
         H_s, u_ok, r_ok = o[6:].tolist()
         self.u_ok, self.r_ok = u_ok, r_ok

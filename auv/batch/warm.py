@@ -1,6 +1,6 @@
 """Compile (or load from numba's cache) the kernels a closed-loop run calls, before it starts:
-the plant step, the observers' predictions (PCH, fused, Lyapunov), the bounded law's step and
-the chapter 4 PCH laws' step.
+the plant step, the observers' predictions (PCH, fused, Lyapunov), the underactuated law's
+steps (bounded and thesis forms) and the chapter 4 PCH laws' step.
 For processes whose runs would rather not start interpreted: campaign workers, and the test
 session (on a cold cache, once for all its processes). Not needed elsewhere: on a cold cache
 each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
@@ -17,9 +17,9 @@ VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.
 def compile_kernels(vehicle: Path = VEHICLE) -> float:
     """Call each kernel once and wait until its compiled form is in use; the seconds it took."""
     t0 = time.perf_counter()
-    from autopilot.control import bounded_kernel, pch_kernel
+    from autopilot.control import pch_kernel, underactuated_kernel
     from autopilot.control.pch import PCHController, PCHGains
-    from autopilot.control.underactuated import UnderactuatedGains
+    from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
     from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
     from autopilot.guidance.trajectories import Reference
     from autopilot.observers import predict
@@ -42,8 +42,10 @@ def compile_kernels(vehicle: Path = VEHICLE) -> float:
     law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     pch = PCHController(m, PCHGains(np.ones(6), np.ones(6)))
     pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+    thesis = UnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
+    thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     for k in (plant_kernel, predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
-              bounded_kernel.bounded_step, pch_kernel.pch_step):
+              underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
         k.wait()
     # each kernel once more: the ones that waited in the queue compile here
     PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
@@ -51,6 +53,7 @@ def compile_kernels(vehicle: Path = VEHICLE) -> float:
     LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
     law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+    thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     return time.perf_counter() - t0
 
 

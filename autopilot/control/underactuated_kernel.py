@@ -1,9 +1,13 @@
-"""Compiled step of the bounded form of the underactuated PCH law (``underactuated_bounded``):
-eq 5.15 with the bounded-gradient potential, the roll-decoupled map through J at phi = 0, the
-speed and turn-rate governors and H_s, one call per control tick on float64 arrays.
+"""Compiled steps of the underactuated PCH law of chapter 5, one call per control tick on
+float64 arrays:
+- ``bounded_step``: its bounded form (``underactuated_bounded``): eq 5.15 with the
+  bounded-gradient potential, the roll-decoupled map through J at phi = 0, the speed and
+  turn-rate governors and H_s;
+- ``thesis_step``: eq 5.15 as printed (``underactuated.UnderactuatedPCH``).
 
-Written on named floats in the order of the scalar code it replaced (``_grad``, ``_potential``,
-``_speed_cap``, ``_rate_cap`` of ``BoundedUnderactuatedPCH``, ``ScalarModel.g`` / ``xMx``), but
+Written on named floats in the order of the scalar code they replaced (``UnderactuatedPCH.step``;
+``_grad``, ``_potential``, ``_speed_cap``, ``_rate_cap`` of ``BoundedUnderactuatedPCH``;
+``ScalarModel.g`` / ``xMx``), but
 for |e_h| = sqrt(e_N^2 + e_E^2), formerly ``math.hypot`` (CPython's own algorithm and numba's
 libm differ in the last bit): the compiled and the interpreted kernel give the same values bit
 for bit, and the earlier code's to round-off (<= 1e-12 relative, ``tests/test_control_speed.py``).
@@ -11,7 +15,9 @@ Python's ``min(a, b)`` / ``max(a, b)`` are written out as the comparisons they m
 argument unless the second is smaller / larger). On a cold numba cache the interpreted kernel
 runs while a child compiles it (``auv/jit.py``).
 
-Constants (``constants``): q_pos, q_ang, k_h, k_z, k_theta, k_psi, d_speed, d_rate, beta,
+Constants of ``thesis_step`` (``thesis_constants``): q_pos, q_ang, 0 (15), W - B, r_W (3),
+D_a (6), the actuated mask (6), M (36, row-major): the layout of the bounded form's, whose
+(``constants``) are q_pos, q_ang, k_h, k_z, k_theta, k_psi, d_speed, d_rate, beta,
 N_max, m_v - m_u, m_u, Y_vv, u_min, u_max, r_min, r_max, W - B, r_W (3), D_a (6), the actuated
 mask (6), M (36, row-major).
 """
@@ -140,6 +146,63 @@ def _bounded_step(eta, nu, d, c, out):
     out[7], out[8] = u_ok, r_ok
 
 
-# called as bounded_step(eta, nu, d, c, out): compiled, or interpreted while a child compiles
+def thesis_constants(q_pos: float, q_ang: float, WB: float, rW, D_a, mask, M) -> np.ndarray:
+    c = np.zeros(N_CONST)
+    c[0], c[1], c[17] = q_pos, q_ang, WB
+    c[18:21], c[_DA:_DA + 6], c[_MASK:_MASK + 6], c[_M:] = np.ravel(rW), np.ravel(D_a), np.ravel(mask), np.ravel(M)
+    return c
+
+
+@njit(cache=True, error_model="numpy")
+def _thesis_step(eta, nu, d, c, out):
+    """out = [tau (6, masked to the actuated axes), H_s] of eq 5.15 as printed, for the state
+    (eta, nu) and the desired pose d (with the LOS attitude):
+        tau = g(eta) - D_a nu - J(eta)^T Q_hat eta_t,  Q_hat = diag(q_pos I3, q_ang I3)  (eq 5.15)
+        H_s = 1/2 nu^T M nu + 1/2 eta_t^T Q_hat eta_t                               (eq 5.13)"""
+    q_p, q_a = c[0], c[1]
+    WB, xw, yw, zw = c[17], c[18], c[19], c[20]
+    x, y, z, phi, theta, psi = eta[0], eta[1], eta[2], eta[3], eta[4], eta[5]
+    e0, e1, e2 = x - d[0], y - d[1], z - d[2]
+    a = phi - d[3]
+    e3 = math.atan2(math.sin(a), math.cos(a))
+    a = theta - d[4]
+    e4 = math.atan2(math.sin(a), math.cos(a))
+    a = psi - d[5]
+    e5 = math.atan2(math.sin(a), math.cos(a))
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st     # J1, eq 2.3
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
+    r20, r21, r22 = -st, ct * sf, cf * ct
+    w0, w1, w2 = q_p * e0, q_p * e1, q_p * e2                    # Q_hat eta_t
+    w3, w4, w5 = q_a * e3, q_a * e4, q_a * e5
+    tt = math.tan(theta)
+    j0 = r00 * w0 + r10 * w1 + r20 * w2
+    j1 = r01 * w0 + r11 * w1 + r21 * w2
+    j2 = r02 * w0 + r12 * w1 + r22 * w2
+    j4 = sf * tt * w3 + cf * w4 + sf / ct * w5
+    j5 = cf * tt * w3 - sf * w4 + cf / ct * w5
+    ctsf, ctcf = ct * sf, ct * cf                                # g(eta), eq 5.5
+    g0, g1, g2 = WB * st, -WB * ctsf, -WB * ctcf
+    g3, g4, g5 = -yw * ctcf + zw * ctsf, zw * st + xw * ctcf, -xw * ctsf - yw * st
+    da, mk = _DA, _MASK                                          # the G1-perp rows are dropped
+    out[0] = (g0 - c[da] * nu[0] - j0) * c[mk]
+    out[1] = (g1 - c[da + 1] * nu[1] - j1) * c[mk + 1]
+    out[2] = (g2 - c[da + 2] * nu[2] - j2) * c[mk + 2]
+    out[3] = (g3 - c[da + 3] * nu[3] - w3) * c[mk + 3]
+    out[4] = (g4 - c[da + 4] * nu[4] - j4) * c[mk + 4]
+    out[5] = (g5 - c[da + 5] * nu[5] - j5) * c[mk + 5]
+    V = (e0 * q_p) * e0
+    V = V + (e1 * q_p) * e1
+    V = V + (e2 * q_p) * e2
+    V = V + (e3 * q_a) * e3
+    V = V + (e4 * q_a) * e4
+    V = V + (e5 * q_a) * e5
+    out[6] = 0.5 * xMx(c, _M, nu) + 0.5 * V
+
+
+# called as bounded_step(eta, nu, d, c, out) / thesis_step(eta, nu, d, c, out): compiled, or interpreted while a child compiles
 # it on a cold cache (auv/jit.py)
 bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, xMx=xMx)
+thesis_step = BackgroundKernel(_thesis_step, __name__, xMx=xMx)
