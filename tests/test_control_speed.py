@@ -97,9 +97,10 @@ def test_guidance_references_are_fresh_each_tick():
         assert np.array_equal(ref.eta, r) and np.array_equal(des.eta, d)
 
 
-@pytest.mark.parametrize("bad", ["nan_nu", "huge_nu", "nan_ref"])
+@pytest.mark.parametrize("bad", ["nan_nu", "huge_nu", "nan_ref", "short_nu", "column_ref", "list_eta"])
 def test_the_guard_still_catches_what_the_float_code_meets(bad):
-    """Non-finite inputs, and finite ones that overflow inside the law, give the safe output
+    """Non-finite inputs, finite ones that overflow inside the law, and a state or reference
+    of another shape than (6,) (the compiled kernels read 6 entries) give the safe output
     (zero force) and a counted fault, never an exception."""
     m = control_replay._model()
     (t, eta, nu, e_d, v_d, a_d, j_d), = control_replay.controller_inputs(1)
@@ -108,9 +109,15 @@ def test_the_guard_still_catches_what_the_float_code_meets(bad):
         nu[2] = np.nan
     elif bad == "huge_nu":
         nu = np.full(6, 1e307)                 # finite, but D_a nu overflows
-    else:
+    elif bad == "nan_ref":
         e_d = e_d.copy()
         e_d[0] = np.inf
+    elif bad == "short_nu":
+        nu = nu[:5].copy()
+    elif bad == "column_ref":
+        e_d = e_d.reshape(6, 1).copy()
+    else:
+        eta = eta.tolist()
     for name, c in control_replay.controllers(m).items():
         s = SafeController(c)
         out = s.step(t, eta, nu, Reference(e_d, v_d, a_d, j_d), 0.02)

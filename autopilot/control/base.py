@@ -4,8 +4,9 @@ A controller maps (t, estimated eta, nu, desired reference, dt) to a generalised
 on the axes it actuates (``actuated``: axis indices, or None for a fully actuated law); the
 allocation stage (``autopilot.allocation``) turns it into thruster forces, and the autopilot
 tells the law the force actually applied (``applied``). ``SafeController`` wraps any
-controller: a NaN/inf in the inputs or the output, or an exception inside the law, is
-counted, reported and replaced by the safe output (zero force); it is never sent on.
+controller: a NaN/inf in the inputs or the output, a state or reference not of shape (6,), or
+an exception inside the law, is counted, reported and replaced by the safe output (zero
+force); it is never sent on.
 """
 from __future__ import annotations
 
@@ -48,6 +49,9 @@ class Controller(Protocol):
     # autopilot's counters) and reset() (called after a fault, to drop internal memory)
 
 
+_SIX = (6,)
+
+
 class SafeController:
     """Finite-output guard around a controller (counts and remembers faults)."""
 
@@ -67,6 +71,12 @@ class SafeController:
 
     def step(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference,
              dt: float) -> ControlOutput:
+        # the laws' compiled kernels read 6 entries of each: any other shape is refused here
+        if getattr(eta, "shape", None) != _SIX or getattr(nu, "shape", None) != _SIX:
+            return self._safe("state of the wrong shape")
+        if getattr(ref.eta, "shape", None) != _SIX or getattr(ref.eta_dot, "shape", None) != _SIX or \
+                getattr(ref.eta_ddot, "shape", None) != _SIX:
+            return self._safe("reference of the wrong shape")
         # a sum is finite only if every element is (cheaper than np.isfinite on each array)
         if not math.isfinite(sum(eta.tolist()) + sum(nu.tolist())):
             return self._safe("non-finite state input")
