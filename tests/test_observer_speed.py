@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from autopilot.observers.ekf import EKF, EKFGains, ModelConstants, f_and_jacobian
 from autopilot.observers.fused import FusedObserver
