@@ -158,7 +158,10 @@ def test_a_controller_step_is_well_under_a_control_period():
 def test_the_compiled_laws_are_their_interpreted_kernels_bit_for_bit(tmp_path):
     """Every controller form run with its compiled kernels (the chapter 4 PCH laws' step, the
     underactuated law's in both forms, backstepping's) and with the same kernels run by the interpreter (AUV_JIT=python, as on a
-    cold numba cache while the compile runs in the background): the same outputs bit for bit."""
+    cold numba cache while the compile runs in the background): the same outputs bit for bit,
+    over 2000 steps (CPython's x ** 2 and the compiled square differ for about 1 value in 1500:
+    the kernels square by products)."""
+    N = 2000
     import os
     import subprocess
     import sys
@@ -166,16 +169,16 @@ def test_the_compiled_laws_are_their_interpreted_kernels_bit_for_bit(tmp_path):
     from autopilot.control import pch_kernel, underactuated_kernel
     script = tmp_path / "laws.py"
     script.write_text("import sys, numpy as np\nfrom tests import control_replay as r\n"
-                      "m = r._model()\nnp.savez(sys.argv[1], **r.run_controllers(m, r.controller_inputs()))\n")
+                      f"m = r._model()\nnp.savez(sys.argv[1], **r.run_controllers(m, r.controller_inputs({N})))\n")
     subprocess.run([sys.executable, str(script), str(tmp_path / "py.npz")], check=True, timeout=300,
                    cwd=str(ROOT), env={**os.environ, "AUV_JIT": "python", "PYTHONPATH": str(ROOT)})
     m = control_replay._model()
-    inputs = control_replay.controller_inputs()
+    inputs = control_replay.controller_inputs(N)
     control_replay.run_controllers(m, inputs[:2])
     for kernel in (underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
         kernel.wait()                                   # compiled from here on (in this process)
         assert kernel.fast is kernel.disp
     compiled = control_replay.run_controllers(m, inputs)
     interpreted = dict(np.load(tmp_path / "py.npz"))
-    assert set(compiled) == set(interpreted) and len(compiled["bounded/tau"]) == control_replay.N_STEPS
+    assert set(compiled) == set(interpreted) and len(compiled["bounded/tau"]) == N
     assert [k for k in compiled if not np.array_equal(compiled[k], interpreted[k], equal_nan=True)] == []

@@ -21,7 +21,7 @@ from numba import njit
 
 from auv.jit import BackgroundKernel
 
-from .kernel_terms import damping, matvec, xMx
+from autopilot.kernel_terms import J1_rows, damping, matvec, restoring, wrap, xMx
 
 _Q, _DA, _WB, _RW, _TRACK, _L2, _GAMMA, _SIGN, _ADAPT, _CORR, _QA, _M, _ND = (
     0, 6, 12, 13, 16, 17, 18, 19, 20, 21, 22, 28, 64)
@@ -52,25 +52,16 @@ def _pch_step(eta, nu, d, v, a, th, dt, c, out):
     x, y, z, phi, theta, psi = eta[0], eta[1], eta[2], eta[3], eta[4], eta[5]
     n3, n4, n5 = nu[3], nu[4], nu[5]
     e0, e1, e2 = x - d[0], y - d[1], z - d[2]                       # eta_t
-    s = phi - d[3]
-    e3 = math.atan2(math.sin(s), math.cos(s))
-    s = theta - d[4]
-    e4 = math.atan2(math.sin(s), math.cos(s))
-    s = psi - d[5]
-    e5 = math.atan2(math.sin(s), math.cos(s))
+    e3, e4, e5 = wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st     # J1, eq 2.3
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-    r20, r21, r22 = -st, ct * sf, cf * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)   # eq 2.3
     q0, q1, q2, q3, q4, q5 = c[_Q], c[_Q + 1], c[_Q + 2], c[_Q + 3], c[_Q + 4], c[_Q + 5]
     w0, w1, w2, w3, w4, w5 = q0 * e0, q1 * e1, q2 * e2, q3 * e3, q4 * e4, q5 * e5
     tt = math.tan(theta)
-    WB, xw, yw, zw = c[_WB], c[_RW], c[_RW + 1], c[_RW + 2]
-    ctsf, ctcf = ct * sf, ct * cf                                   # g(eta), eq 5.5
-    g0, g1, g2 = WB * st, -WB * ctsf, -WB * ctcf
-    g3, g4, g5 = -yw * ctcf + zw * ctsf, zw * st + xw * ctcf, -xw * ctsf - yw * st
+    g0, g1, g2, g3, g4, g5 = restoring(c[_WB], c[_RW], c[_RW + 1], c[_RW + 2], cf, sf, ct, st)   # eq 5.5
+    ctsf, ctcf = ct * sf, ct * cf
     # g - J^T Q_hat eta_t (J1^T on the position rows, J2^T on the angle rows)
     t0 = g0 - (r00 * w0 + r10 * w1 + r20 * w2)
     t1 = g1 - (r01 * w0 + r11 * w1 + r21 * w2)
@@ -137,7 +128,7 @@ def _pch_step(eta, nu, d, v, a, th, dt, c, out):
     if c[_L2] != 0.0:                                               # stage 2, eq 4.69
         h0, h1, h2, h3, h4, h5 = q0 * u0, q1 * u1, q2 * u2, q3 * u3, q4 * u4, q5 * u5   # h = nu_e^T Q_hat
         hy = h0 * u0 + h1 * u1 + h2 * u2 + h3 * u3 + h4 * u4 + h5 * u5
-        gg, cc = c[_GAMMA] ** 2, 0.5 * c[_SIGN]
+        gg, cc = c[_GAMMA] * c[_GAMMA], 0.5 * c[_SIGN]     # gamma^2 as a product (not pow)
         tau[0] = tau[0] + cc * (u0 / gg + h0 * hy)
         tau[1] = tau[1] + cc * (u1 / gg + h1 * hy)
         tau[2] = tau[2] + cc * (u2 / gg + h2 * hy)
@@ -156,4 +147,5 @@ def _pch_step(eta, nu, d, v, a, th, dt, c, out):
 
 # called as pch_step(eta, nu, eta_d, eta_d_dot, eta_d_ddot, theta_hat, dt, c, out): compiled,
 # or interpreted while a child compiles it on a cold cache (auv/jit.py)
-pch_step = BackgroundKernel(_pch_step, __name__, matvec=matvec, damping=damping, xMx=xMx)
+pch_step = BackgroundKernel(_pch_step, __name__, J1_rows=J1_rows, wrap=wrap, restoring=restoring, matvec=matvec,
+                            damping=damping, xMx=xMx)

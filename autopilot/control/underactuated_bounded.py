@@ -153,7 +153,7 @@ class BoundedUnderactuatedPCH:
         if u < 1e-3:
             return s.r_max
         v_ok = s.beta * self._N_max / (self.munk * u)
-        return min(max(v_ok ** 2 * self.Y_vv / (self.m_u * u), s.r_min), s.r_max)
+        return min(max(v_ok * v_ok * self.Y_vv / (self.m_u * u), s.r_min), s.r_max)
 
     def _grad(self, e: list) -> tuple:
         """Bounded potential gradient on floats (NED position part, then the three angles)."""
@@ -172,8 +172,8 @@ class BoundedUnderactuatedPCH:
         """sum q k^2 log cosh(e / k) on floats."""
         q_p, q_a = self.k.q_pos, self.k.q_ang
         k_h, k_z, k_t, k_p = self.k_h, self.k_z, self._k_theta, self._k_psi
-        v = q_p * k_h ** 2 * _logcosh(math.sqrt(e[0] * e[0] + e[1] * e[1]) / k_h) + q_p * k_z ** 2 * _logcosh(e[2] / k_z)
-        v += 0.5 * q_a * e[3] ** 2
+        v = q_p * (k_h * k_h) * _logcosh(math.sqrt(e[0] * e[0] + e[1] * e[1]) / k_h) + q_p * (k_z * k_z) * _logcosh(e[2] / k_z)
+        v += 0.5 * q_a * (e[3] * e[3])
         v += q_a * (k_t * k_t) * _logcosh(e[4] / k_t) + q_a * (k_p * k_p) * _logcosh(e[5] / k_p)
         return v
 

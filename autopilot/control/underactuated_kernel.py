@@ -9,8 +9,9 @@ Written on named floats in the order of the scalar code they replaced (``Underac
 ``_grad``, ``_potential``, ``_speed_cap``, ``_rate_cap`` of ``BoundedUnderactuatedPCH``;
 ``ScalarModel.g`` / ``xMx``), but
 for |e_h| = sqrt(e_N^2 + e_E^2), formerly ``math.hypot`` (CPython's own algorithm and numba's
-libm differ in the last bit): the compiled and the interpreted kernel give the same values bit
-for bit, and the earlier code's to round-off (<= 1e-12 relative, ``tests/test_control_speed.py``).
+libm differ in the last bit), and squares as products, not ``x ** 2`` (CPython's pow and the
+compiled square differ in the last bit for about 1 in 1500 values): the compiled and the
+interpreted kernel give the same values bit for bit, and the earlier code's to round-off (<= 1e-12 relative, ``tests/test_control_speed.py``).
 Python's ``min(a, b)`` / ``max(a, b)`` are written out as the comparisons they make (the first
 argument unless the second is smaller / larger). On a cold numba cache the interpreted kernel
 runs while a child compiles it (``auv/jit.py``).
@@ -30,7 +31,7 @@ from numba import njit
 
 from auv.jit import BackgroundKernel
 
-from .kernel_terms import xMx
+from autopilot.kernel_terms import J1_rows, restoring, wrap, xMx
 
 _DA, _MASK, _M = 21, 27, 33
 N_CONST = 69
@@ -72,12 +73,7 @@ def _bounded_step(eta, nu, d, c, out):
     x, y, z, phi, theta, psi = eta[0], eta[1], eta[2], eta[3], eta[4], eta[5]
     n0, n1, n2, n3, n4, n5 = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     e0, e1, e2 = x - d[0], y - d[1], z - d[2]
-    a = phi - d[3]
-    e3 = math.atan2(math.sin(a), math.cos(a))
-    a = theta - d[4]
-    e4 = math.atan2(math.sin(a), math.cos(a))
-    a = psi - d[5]
-    e5 = math.atan2(math.sin(a), math.cos(a))
+    e3, e4, e5 = wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])
     # speed cap (from the sway) and turn-rate cap (from the surge)
     if abs(n1) < 1e-6:
         u_ok = u_max
@@ -90,7 +86,7 @@ def _bounded_step(eta, nu, d, c, out):
         r_ok = r_max
     else:
         v_ok = beta * N_max / (munk * ua)
-        r_ok = v_ok ** 2 * Y_vv / (m_u * ua)
+        r_ok = v_ok * v_ok * Y_vv / (m_u * ua)
         r_ok = r_min if r_min > r_ok else r_ok
         r_ok = r_max if r_max < r_ok else r_ok
     # the bounded potential's gradient (the horizontal part bounded radially); |e_h| as a
@@ -110,18 +106,13 @@ def _bounded_step(eta, nu, d, c, out):
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
     # roll-decoupled: the errors map through J at phi = 0 (cos 0 = 1, sin 0 = 0), J1 of eq 2.3
-    c0, s0 = 1.0, 0.0
-    r00, r01, r02 = cp * ct, -sp * c0 + cp * st * s0, sp * s0 + cp * c0 * st
-    r10, r11, r12 = sp * ct, cp * c0 + s0 * st * sp, -cp * s0 + sp * c0 * st
-    r20, r21, r22 = -st, ct * s0, c0 * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(1.0, 0.0, ct, st, cp, sp)
     tt = math.tan(theta)
     j0 = r00 * w0 + r10 * w1 + r20 * w2
     j1 = r01 * w0 + r11 * w1 + r21 * w2
     j2 = r02 * w0 + r12 * w1 + r22 * w2
     j5 = tt * w3 + 1.0 / ct * w5
-    ctsf, ctcf = ct * sf, ct * cf                      # g(eta), eq 5.5
-    g0, g1, g2 = WB * st, -WB * ctsf, -WB * ctcf
-    g3, g4, g5 = -yw * ctcf + zw * ctsf, zw * st + xw * ctcf, -xw * ctsf - yw * st
+    g0, g1, g2, g3, g4, g5 = restoring(WB, xw, yw, zw, cf, sf, ct, st)   # g(eta), eq 5.5
     da = _DA
     t0 = g0 - c[da] * n0 - j0
     t1 = g1 - c[da + 1] * n1 - j1
@@ -136,8 +127,8 @@ def _bounded_step(eta, nu, d, c, out):
     if over > 0:                                       # turn-rate governor
         t5 -= d_rate * over * (1.0 if n5 > 0 else -1.0)
     xMx_ = xMx(c, _M, nu)                             # x^T M x as (x^T M) x
-    V = q_p * k_h ** 2 * _logcosh(nh / k_h) + q_p * k_z ** 2 * _logcosh(e2 / k_z)
-    V += 0.5 * q_a * e3 ** 2
+    V = q_p * (k_h * k_h) * _logcosh(nh / k_h) + q_p * (k_z * k_z) * _logcosh(e2 / k_z)
+    V += 0.5 * q_a * (e3 * e3)
     V += q_a * (k_t * k_t) * _logcosh(e4 / k_t) + q_a * (k_p * k_p) * _logcosh(e5 / k_p)
     mk = _MASK
     out[0], out[1], out[2] = t0 * c[mk], t1 * c[mk + 1], t2 * c[mk + 2]
@@ -163,18 +154,11 @@ def _thesis_step(eta, nu, d, c, out):
     WB, xw, yw, zw = c[17], c[18], c[19], c[20]
     x, y, z, phi, theta, psi = eta[0], eta[1], eta[2], eta[3], eta[4], eta[5]
     e0, e1, e2 = x - d[0], y - d[1], z - d[2]
-    a = phi - d[3]
-    e3 = math.atan2(math.sin(a), math.cos(a))
-    a = theta - d[4]
-    e4 = math.atan2(math.sin(a), math.cos(a))
-    a = psi - d[5]
-    e5 = math.atan2(math.sin(a), math.cos(a))
+    e3, e4, e5 = wrap(phi - d[3]), wrap(theta - d[4]), wrap(psi - d[5])
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st     # J1, eq 2.3
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-    r20, r21, r22 = -st, ct * sf, cf * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)   # eq 2.3
     w0, w1, w2 = q_p * e0, q_p * e1, q_p * e2                    # Q_hat eta_t
     w3, w4, w5 = q_a * e3, q_a * e4, q_a * e5
     tt = math.tan(theta)
@@ -183,9 +167,7 @@ def _thesis_step(eta, nu, d, c, out):
     j2 = r02 * w0 + r12 * w1 + r22 * w2
     j4 = sf * tt * w3 + cf * w4 + sf / ct * w5
     j5 = cf * tt * w3 - sf * w4 + cf / ct * w5
-    ctsf, ctcf = ct * sf, ct * cf                                # g(eta), eq 5.5
-    g0, g1, g2 = WB * st, -WB * ctsf, -WB * ctcf
-    g3, g4, g5 = -yw * ctcf + zw * ctsf, zw * st + xw * ctcf, -xw * ctsf - yw * st
+    g0, g1, g2, g3, g4, g5 = restoring(WB, xw, yw, zw, cf, sf, ct, st)   # g(eta), eq 5.5
     da, mk = _DA, _MASK                                          # the G1-perp rows are dropped
     out[0] = (g0 - c[da] * nu[0] - j0) * c[mk]
     out[1] = (g1 - c[da + 1] * nu[1] - j1) * c[mk + 1]
@@ -204,5 +186,6 @@ def _thesis_step(eta, nu, d, c, out):
 
 # called as bounded_step(eta, nu, d, c, out) / thesis_step(eta, nu, d, c, out): compiled, or interpreted while a child compiles
 # it on a cold cache (auv/jit.py)
-bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, xMx=xMx)
-thesis_step = BackgroundKernel(_thesis_step, __name__, xMx=xMx)
+_TERMS = {"J1_rows": J1_rows, "wrap": wrap, "restoring": restoring, "xMx": xMx}
+bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, **_TERMS)
+thesis_step = BackgroundKernel(_thesis_step, __name__, **_TERMS)

@@ -1,10 +1,38 @@
-"""Model terms the compiled laws share (``underactuated_kernel``, ``pch_kernel``), on float64 arrays:
-the sums of ``_scalar``'s generated straight-line code, over a constant matrix's non-zero
-entries, left to right from the first term (so they are that code's values bit for bit).
-A 6 x 6 matrix is passed as 36 row-major entries of the constants array c from offset o."""
+"""Model terms the compiled laws share (``autopilot/control/*_kernel.py``), on floats and
+float64 arrays, each the expression of the scalar code the kernels replaced, so their values
+are that code's bit for bit:
+- ``J1_rows`` (eq 2.3, as ``auv.vehicle.kinematics.J1_rows``), ``wrap`` (an angle to
+  (-pi, pi]), ``restoring`` (g of eq 5.5, as ``ScalarModel.g``);
+- the sums of ``_scalar``'s generated straight-line code, over a constant matrix's non-zero
+  entries, left to right from the first term: ``matvec``, ``damping``, ``xMx``. A 6 x 6 matrix
+  is passed as 36 row-major entries of the constants array c from offset o."""
 from __future__ import annotations
 
+import math
+
 from numba import njit
+
+
+@njit(cache=True, error_model="numpy")
+def J1_rows(cf, sf, ct, st, cp, sp):
+    """J1(eta2) of eq 2.3 (body -> NED), row-major, from the angles' cos / sin."""
+    return (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st,
+            sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st,
+            -st, ct * sf, cf * ct)
+
+
+@njit(cache=True, error_model="numpy")
+def wrap(a):
+    """a wrapped to (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@njit(cache=True, error_model="numpy")
+def restoring(WB, xw, yw, zw, cf, sf, ct, st):
+    """g(eta) of eq 5.5 (W - B, r_W; the angles' cos / sin)."""
+    ctsf, ctcf = ct * sf, ct * cf
+    return (WB * st, -WB * ctsf, -WB * ctcf, -yw * ctcf + zw * ctsf, zw * st + xw * ctcf,
+            -xw * ctsf - yw * st)
 
 
 @njit(cache=True, error_model="numpy")
