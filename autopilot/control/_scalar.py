@@ -1,8 +1,10 @@
 """The model terms a control law needs once per step, on Python floats.
 
 A control step works on 6-vectors; a numpy call on one costs more than the arithmetic (1-3 us
-each on the 2-core machine), so the laws unpack eta, nu and the reference into floats once and
-use these. They are the equations of ``auv/vehicle/kinematics.py`` (J1, J2, J^-1, d/dt J^-1,
+each on the 2-core machine), so the laws unpacked eta, nu and the reference into floats once
+and used these. The laws' steps are now compiled kernels (``*_kernel.py``, with the same sums in
+``autopilot/kernel_terms.py``, replayed against this code's recorded outputs); only the
+bounded law still takes its constants (W - B, r_W) from ``ScalarModel``. They are the equations of ``auv/vehicle/kinematics.py`` (J1, J2, J^-1, d/dt J^-1,
 eqs 2.3-2.5) and ``auv/vehicle/dynamics.py`` (g of eq 5.5, C(nu) of eq 2.11, D(nu) of eq 2.32),
 written term for term in the same order, so an element computed there elementwise has the
 same value here. Sums of products (the matrix-vector products numpy hands to BLAS, which

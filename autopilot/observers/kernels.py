@@ -9,7 +9,7 @@
 
 Written as short loops on purpose: numba's compile time grows with the number of statements
 (about 25 ms each on the 2-core machine), not with trip counts. The PCH, fused and Lyapunov
-observers are scalar Python: nothing of theirs to compile.
+observers' kernels are in ``predict``.
 """
 from __future__ import annotations
 

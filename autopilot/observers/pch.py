@@ -16,7 +16,8 @@ Erratum: with e = x - x_hat the injection is the negative of eq 6.27 as printed 
 Continuous-discrete: samples arrive stamped with their measurement time; each channel's
 innovation is formed when its sample arrives and held until the next one (or dropped when
 the sample is older than ``max_age``). Between calls the observer integrates with forward
-Euler sub-steps of at most ``h_max`` (scalar math on floats, C(nu) and D(nu) never formed).
+Euler sub-steps of at most ``h_max`` (a compiled kernel, ``predict.pch_advance``: C(nu) and
+D(nu) never formed).
 Horizontal position is the integral of J1 nu1_hat:
 without position fixes it drifts (the thesis says so too).
 

@@ -15,8 +15,8 @@ Written on named floats in the order of the scalar code they replace (J1 of eq 2
 eq 2.5 corrected, C(nu) y = [y2 x a; y1 x a + y2 x b] with [a; b] = M nu (eq 2.11), D(nu) y =
 -sum_j D_ij |nu_j| y_j (eq 2.32), g of eq 5.5), so the compiled and the interpreted kernel give
 the same values bit for bit (``tests/test_observer_speed.py``). Compiled on first use (with
-``error_model="numpy"``: a division by zero gives inf / NaN as in Python floats' IEEE
-arithmetic would, never an exception inside a tick); on a cold numba cache the interpreted
+``error_model="numpy"``: a division by zero gives inf / NaN, as the interpreted kernel's
+numpy floats do, never an exception inside a tick); on a cold numba cache the interpreted
 kernel runs while a child compiles it (``auv/jit.py``).
 
 A sample "not held" is passed with t_meas = -inf (t - t_meas <= max_age is then false).
