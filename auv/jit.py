@@ -53,13 +53,16 @@ def mode() -> str:
 
 
 def interpreted(disp: Any, **callees: Any) -> Callable:
-    """The Python function numba compiles in ``disp``, with the compiled functions it calls
-    (``callees``: name -> dispatcher) replaced by their own Python functions, so that calling
-    it compiles nothing."""
-    py = disp.py_func
-    g = dict(py.__globals__)
-    g.update({name: c.py_func for name, c in callees.items()})
-    f = types.FunctionType(py.__code__, g, py.__name__ + "_interpreted", py.__defaults__)
+    """The Python function numba compiles in ``disp``, with the compiled functions it and they
+    call (``callees``: name -> dispatcher, every level) replaced by their own Python functions,
+    so that calling it compiles nothing."""
+    def plain(d: Any, suffix: str = "") -> types.FunctionType:
+        py = d.py_func
+        return types.FunctionType(py.__code__, dict(py.__globals__), py.__name__ + suffix, py.__defaults__)
+    funcs = {name: plain(c) for name, c in callees.items()}
+    f = plain(disp, "_interpreted")
+    for fn in (f, *funcs.values()):
+        fn.__globals__.update(funcs)
 
     def call(*args):
         with np.errstate(all="ignore"):                  # as compiled code: no warnings

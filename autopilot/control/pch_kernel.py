@@ -3,7 +3,7 @@ or tracking, the stage 2 L2 term (eq 4.69 with the sign of eq 4.15) and the stag
 term (eq 4.73), one call per control tick on float64 arrays.
 
 Written on named floats in the order of the scalar code it replaced (``PCHController.step`` on
-``_scalar``'s terms: J1 of eq 2.3, J2 of eq 2.5, d/dt J^-1, M x, C(nu) x of eq 2.11, D(nu) x of
+its float terms: J1 of eq 2.3, J2 of eq 2.5, d/dt J^-1, M x, C(nu) x of eq 2.11, D(nu) x of
 eq 2.32, g of eq 5.5, x^T M x), so the compiled and the interpreted kernel give that code's
 values bit for bit (``tests/test_control_speed.py``). On a cold numba cache the interpreted
 kernel runs while a child compiles it (``auv/jit.py``).
@@ -21,7 +21,7 @@ from numba import njit
 
 from auv.jit import BackgroundKernel
 
-from autopilot.kernel_terms import J1_rows, damping, matvec, restoring, wrap, xMx
+from autopilot.kernel_terms import TERMS, J1_rows, damping, matvec, restoring, wrap, xMx
 
 _Q, _DA, _WB, _RW, _TRACK, _L2, _GAMMA, _SIGN, _ADAPT, _CORR, _QA, _M, _ND = (
     0, 6, 12, 13, 16, 17, 18, 19, 20, 21, 22, 28, 64)
@@ -147,5 +147,4 @@ def _pch_step(eta, nu, d, v, a, th, dt, c, out):
 
 # called as pch_step(eta, nu, eta_d, eta_d_dot, eta_d_ddot, theta_hat, dt, c, out): compiled,
 # or interpreted while a child compiles it on a cold cache (auv/jit.py)
-pch_step = BackgroundKernel(_pch_step, __name__, J1_rows=J1_rows, wrap=wrap, restoring=restoring, matvec=matvec,
-                            damping=damping, xMx=xMx)
+pch_step = BackgroundKernel(_pch_step, __name__, **TERMS)

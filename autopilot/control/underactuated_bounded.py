@@ -54,7 +54,6 @@ from autopilot.guidance.trajectories import Reference
 from auv.vehicle.model import VehicleModel
 
 from . import underactuated_kernel
-from ._scalar import ScalarModel
 from .base import ControlOutput
 from .underactuated import DOF, UnderactuatedGains
 
@@ -112,9 +111,6 @@ class BoundedUnderactuatedPCH:
         self.Y_vv = abs(float(model.params.D_derivs[1, 1]))  # kg/m, sway drag
         self.r_ok = shaping.r_max
         self._N_max = float(self.authority[5])
-        self._sm = ScalarModel(model)
-        self._mask_t = tuple(self._mask.tolist())
-        self._da = tuple(float(v) for v in gains.D_a)
         self._set_bounds()
         self.u_ok = shaping.u_max
 
@@ -126,34 +122,17 @@ class BoundedUnderactuatedPCH:
         self.k_z = float(s.heave_share * self.authority[2] / q_p)
         self.k_h = float(s.surge_share * self.authority[0] / q_p)
         self._k_theta, self._k_psi = float(self.k_ang[1]), float(self.k_ang[2])
-        sm = self._sm
+        m = self.model
         self._kc = underactuated_kernel.constants(
             q_p, q_a, self.k_h, self.k_z, self._k_theta, self._k_psi, s.d_speed, s.d_rate, s.beta,
-            self._N_max, self.munk, self.m_u, self.Y_vv, s.u_min, s.u_max, s.r_min, s.r_max, sm.WB,
-            (sm.xw, sm.yw, sm.zw), self._da, self._mask_t, self.model.M)
+            self._N_max, self.munk, self.m_u, self.Y_vv, s.u_min, s.u_max, s.r_min, s.r_max, float(m.WB),
+            m.rW, self.k.D_a, self._mask, m.M)
 
     def set_stiffness(self, q_pos: float, q_ang: float) -> None:
         """New q_pos, q_ang from the next step (MAVLink UPCH_Q_POS / UPCH_Q_ANG); the bounds
         on the gradients (forces) stay those of the thrusters."""
         self.k = replace(self.k, q_pos=float(q_pos), q_ang=float(q_ang))
         self._set_bounds()
-
-    def _speed_cap(self, v: float) -> float:
-        """u_ok = beta N_max / ((m_v - m_u) |v|), clipped to [u_min, u_max]."""
-        s = self.s
-        if abs(v) < 1e-6:
-            return s.u_max
-        return min(max(s.beta * self._N_max / (self.munk * abs(v)), s.u_min), s.u_max)
-
-    def _rate_cap(self, u: float) -> float:
-        """Turn rate whose steady sideslip keeps the Munk moment within beta N_max: in a turn
-        m_u u r = Y_vv v^2 (sway balance), so v = sqrt(m_u u r / Y_vv) and
-        r_ok = (beta N_max / ((m_v - m_u) u))^2 Y_vv / (m_u u), clipped to [r_min, r_max]."""
-        s, u = self.s, abs(u)
-        if u < 1e-3:
-            return s.r_max
-        v_ok = s.beta * self._N_max / (self.munk * u)
-        return min(max(v_ok * v_ok * self.Y_vv / (self.m_u * u), s.r_min), s.r_max)
 
     def _grad(self, e: list) -> tuple:
         """Bounded potential gradient on floats (NED position part, then the three angles)."""

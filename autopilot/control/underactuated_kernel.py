@@ -6,8 +6,8 @@ float64 arrays:
 - ``thesis_step``: eq 5.15 as printed (``underactuated.UnderactuatedPCH``).
 
 Written on named floats in the order of the scalar code they replaced (``UnderactuatedPCH.step``;
-``_grad``, ``_potential``, ``_speed_cap``, ``_rate_cap`` of ``BoundedUnderactuatedPCH``;
-``ScalarModel.g`` / ``xMx``), but
+``_grad``, ``_potential`` and the speed / turn-rate caps of ``BoundedUnderactuatedPCH``; g and
+x^T M x of ``autopilot/kernel_terms.py``), but
 for |e_h| = sqrt(e_N^2 + e_E^2), formerly ``math.hypot`` (CPython's own algorithm and numba's
 libm differ in the last bit), and squares as products, not ``x ** 2`` (CPython's pow and the
 compiled square differ in the last bit for about 1 in 1500 values): the compiled and the
@@ -31,7 +31,7 @@ from numba import njit
 
 from auv.jit import BackgroundKernel
 
-from autopilot.kernel_terms import J1_rows, restoring, wrap, xMx
+from autopilot.kernel_terms import TERMS, J1_rows, restoring, wrap, xMx
 
 _DA, _MASK, _M = 21, 27, 33
 N_CONST = 69
@@ -186,6 +186,5 @@ def _thesis_step(eta, nu, d, c, out):
 
 # called as bounded_step(eta, nu, d, c, out) / thesis_step(eta, nu, d, c, out): compiled, or interpreted while a child compiles
 # it on a cold cache (auv/jit.py)
-_TERMS = {"J1_rows": J1_rows, "wrap": wrap, "restoring": restoring, "xMx": xMx}
-bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, **_TERMS)
-thesis_step = BackgroundKernel(_thesis_step, __name__, **_TERMS)
+bounded_step = BackgroundKernel(_bounded_step, __name__, _logcosh=_logcosh, **TERMS)
+thesis_step = BackgroundKernel(_thesis_step, __name__, **TERMS)

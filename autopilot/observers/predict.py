@@ -71,6 +71,18 @@ def lyapunov_constants(model: VehicleModel, att_rate: float, rate_rate: float, u
 
 
 @njit(cache=True, error_model="numpy")
+def _rows(c, o, x0, x1, x2, x3, x4, x5):
+    """A x for the 6 x 6 A = c[o:o+36] (row-major), each row's six products summed left to
+    right (zeros included, as the scalar code did)."""
+    return (c[o] * x0 + c[o + 1] * x1 + c[o + 2] * x2 + c[o + 3] * x3 + c[o + 4] * x4 + c[o + 5] * x5,
+            c[o + 6] * x0 + c[o + 7] * x1 + c[o + 8] * x2 + c[o + 9] * x3 + c[o + 10] * x4 + c[o + 11] * x5,
+            c[o + 12] * x0 + c[o + 13] * x1 + c[o + 14] * x2 + c[o + 15] * x3 + c[o + 16] * x4 + c[o + 17] * x5,
+            c[o + 18] * x0 + c[o + 19] * x1 + c[o + 20] * x2 + c[o + 21] * x3 + c[o + 22] * x4 + c[o + 23] * x5,
+            c[o + 24] * x0 + c[o + 25] * x1 + c[o + 26] * x2 + c[o + 27] * x3 + c[o + 28] * x4 + c[o + 29] * x5,
+            c[o + 30] * x0 + c[o + 31] * x1 + c[o + 32] * x2 + c[o + 33] * x3 + c[o + 34] * x4 + c[o + 35] * x5)
+
+
+@njit(cache=True, error_model="numpy")
 def _pch_advance(x, t, t_end, tau, c, dep, ins):
     """Move x = [eta_hat, nu_hat] (12, in place) from t to t_end in forward-Euler sub-steps of
     at most h_max and return the time reached:
@@ -102,12 +114,7 @@ def _pch_advance(x, t, t_end, tau, c, dep, ins):
         ed4 = cf * q - sf * r
         ed5 = j21 * q + j22 * r
         # [a; b] = M nu (eq 2.11)
-        a0 = c[M] * u + c[M + 1] * v + c[M + 2] * w + c[M + 3] * p + c[M + 4] * q + c[M + 5] * r
-        a1 = c[M + 6] * u + c[M + 7] * v + c[M + 8] * w + c[M + 9] * p + c[M + 10] * q + c[M + 11] * r
-        a2 = c[M + 12] * u + c[M + 13] * v + c[M + 14] * w + c[M + 15] * p + c[M + 16] * q + c[M + 17] * r
-        b0 = c[M + 18] * u + c[M + 19] * v + c[M + 20] * w + c[M + 21] * p + c[M + 22] * q + c[M + 23] * r
-        b1 = c[M + 24] * u + c[M + 25] * v + c[M + 26] * w + c[M + 27] * p + c[M + 28] * q + c[M + 29] * r
-        b2 = c[M + 30] * u + c[M + 31] * v + c[M + 32] * w + c[M + 33] * p + c[M + 34] * q + c[M + 35] * r
+        a0, a1, a2, b0, b1, b2 = _rows(c, M, u, v, w, p, q, r)
         # the velocity injection (D_o3 - C - D) e_nu joins the model's -C nu - D nu: with
         # y = nu + s e_nu (C(nu) y and D(nu) y are linear in y) the force is
         #     tau - C(nu) y - D(nu) y - g + s [D_o3 e_nu + J1^T Lambda1 e_eta1 + J2^T Lambda2 e_eta2]
@@ -149,26 +156,15 @@ def _pch_advance(x, t, t_end, tau, c, dep, ins):
             i0, i1, i2, i3, i4, i5 = sgn * i0, sgn * i1, sgn * i2, sgn * i3, sgn * i4, sgn * i5
         # |nu_j| y_j: -D(nu) y = sum_j D_ij |nu_j| y_j (eq 2.32)
         w0, w1, w2, w3, w4, w5 = abs(u) * y0, abs(v) * y1, abs(w) * y2, abs(p) * y3, abs(q) * y4, abs(r) * y5
+        d0, d1, d2, d3, d4, d5 = _rows(c, D, w0, w1, w2, w3, w4, w5)   # -D(nu) y, row by row
         ctsf, ctcf = ct * sf, ct * cf                           # g(eta), eq 5.5
         # force: tau - C(nu) y - D(nu) y - g + injection
-        f0 = (T0 - (y4 * a2 - y5 * a1)
-              + (c[D] * w0 + c[D + 1] * w1 + c[D + 2] * w2 + c[D + 3] * w3 + c[D + 4] * w4 + c[D + 5] * w5)
-              - WB * st + i0)
-        f1 = (T1 - (y5 * a0 - y3 * a2)
-              + (c[D + 6] * w0 + c[D + 7] * w1 + c[D + 8] * w2 + c[D + 9] * w3 + c[D + 10] * w4 + c[D + 11] * w5)
-              + WB * ctsf + i1)
-        f2 = (T2 - (y3 * a1 - y4 * a0)
-              + (c[D + 12] * w0 + c[D + 13] * w1 + c[D + 14] * w2 + c[D + 15] * w3 + c[D + 16] * w4 + c[D + 17] * w5)
-              + WB * ctcf + i2)
-        f3 = (T3 - (y1 * a2 - y2 * a1 + y4 * b2 - y5 * b1)
-              + (c[D + 18] * w0 + c[D + 19] * w1 + c[D + 20] * w2 + c[D + 21] * w3 + c[D + 22] * w4 + c[D + 23] * w5)
-              - (-yw * ctcf + zw * ctsf) + i3)
-        f4 = (T4 - (y2 * a0 - y0 * a2 + y5 * b0 - y3 * b2)
-              + (c[D + 24] * w0 + c[D + 25] * w1 + c[D + 26] * w2 + c[D + 27] * w3 + c[D + 28] * w4 + c[D + 29] * w5)
-              - (zw * st + xw * ctcf) + i4)
-        f5 = (T5 - (y0 * a1 - y1 * a0 + y3 * b1 - y4 * b0)
-              + (c[D + 30] * w0 + c[D + 31] * w1 + c[D + 32] * w2 + c[D + 33] * w3 + c[D + 34] * w4 + c[D + 35] * w5)
-              - (-xw * ctsf - yw * st) + i5)
+        f0 = (T0 - (y4 * a2 - y5 * a1) + d0 - WB * st + i0)
+        f1 = (T1 - (y5 * a0 - y3 * a2) + d1 + WB * ctsf + i1)
+        f2 = (T2 - (y3 * a1 - y4 * a0) + d2 + WB * ctcf + i2)
+        f3 = (T3 - (y1 * a2 - y2 * a1 + y4 * b2 - y5 * b1) + d3 - (-yw * ctcf + zw * ctsf) + i3)
+        f4 = (T4 - (y2 * a0 - y0 * a2 + y5 * b0 - y3 * b2) + d4 - (zw * st + xw * ctcf) + i4)
+        f5 = (T5 - (y0 * a1 - y1 * a0 + y3 * b1 - y4 * b0) + d5 - (-xw * ctsf - yw * st) + i5)
         x0 += h * ed0
         x1 += h * ed1
         x2 += h * (ed2 + ie2)
@@ -178,12 +174,13 @@ def _pch_advance(x, t, t_end, tau, c, dep, ins):
         x4 = atan2(sin(d), cos(d))
         d = x5 + h * (ed5 + ie5)
         x5 = atan2(sin(d), cos(d))
-        u += h * (c[N] * f0 + c[N + 1] * f1 + c[N + 2] * f2 + c[N + 3] * f3 + c[N + 4] * f4 + c[N + 5] * f5)
-        v += h * (c[N + 6] * f0 + c[N + 7] * f1 + c[N + 8] * f2 + c[N + 9] * f3 + c[N + 10] * f4 + c[N + 11] * f5)
-        w += h * (c[N + 12] * f0 + c[N + 13] * f1 + c[N + 14] * f2 + c[N + 15] * f3 + c[N + 16] * f4 + c[N + 17] * f5)
-        p += h * (c[N + 18] * f0 + c[N + 19] * f1 + c[N + 20] * f2 + c[N + 21] * f3 + c[N + 22] * f4 + c[N + 23] * f5)
-        q += h * (c[N + 24] * f0 + c[N + 25] * f1 + c[N + 26] * f2 + c[N + 27] * f3 + c[N + 28] * f4 + c[N + 29] * f5)
-        r += h * (c[N + 30] * f0 + c[N + 31] * f1 + c[N + 32] * f2 + c[N + 33] * f3 + c[N + 34] * f4 + c[N + 35] * f5)
+        n0, n1, n2, n3, n4, n5 = _rows(c, N, f0, f1, f2, f3, f4, f5)     # M^-1 force
+        u += h * n0
+        v += h * n1
+        w += h * n2
+        p += h * n3
+        q += h * n4
+        r += h * n5
         t += h
     x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
     x[6], x[7], x[8], x[9], x[10], x[11] = u, v, w, p, q, r
@@ -235,38 +232,17 @@ def _lyapunov_advance(x, t, t_end, tau, c, ins):
             t5 += J2_ * c3 + J5 * c4 + J8 * c5
         # M nu_dot = tau + J^T b - C(nu) nu - D(nu) nu - g(eta) (eq 2.15; C of eq 2.11 in its
         # Kirchhoff form with [a; b] = M nu, D of eq 2.32, g of eq 5.5 with r3 = J1's last row)
-        a0 = c[M] * u + c[M + 1] * v + c[M + 2] * w + c[M + 3] * p + c[M + 4] * q + c[M + 5] * r
-        a1 = c[M + 6] * u + c[M + 7] * v + c[M + 8] * w + c[M + 9] * p + c[M + 10] * q + c[M + 11] * r
-        a2 = c[M + 12] * u + c[M + 13] * v + c[M + 14] * w + c[M + 15] * p + c[M + 16] * q + c[M + 17] * r
-        b0 = c[M + 18] * u + c[M + 19] * v + c[M + 20] * w + c[M + 21] * p + c[M + 22] * q + c[M + 23] * r
-        b1 = c[M + 24] * u + c[M + 25] * v + c[M + 26] * w + c[M + 27] * p + c[M + 28] * q + c[M + 29] * r
-        b2 = c[M + 30] * u + c[M + 31] * v + c[M + 32] * w + c[M + 33] * p + c[M + 34] * q + c[M + 35] * r
+        a0, a1, a2, b0, b1, b2 = _rows(c, M, u, v, w, p, q, r)
         w0, w1, w2, w3, w4, w5 = abs(u) * u, abs(v) * v, abs(w) * w, abs(p) * p, abs(q) * q, abs(r) * r
+        d0, d1, d2, d3, d4, d5 = _rows(c, D, w0, w1, w2, w3, w4, w5)   # -D(nu) y, row by row
         ctsf, ctcf = R7, R8                               # g(eta), eq 5.5: r3 = J1's last row
-        f0 = (t0 - (q * a2 - r * a1)
-              + (c[D] * w0 + c[D + 1] * w1 + c[D + 2] * w2 + c[D + 3] * w3 + c[D + 4] * w4 + c[D + 5] * w5)
-              - WB * st)
-        f1 = (t1 - (r * a0 - p * a2)
-              + (c[D + 6] * w0 + c[D + 7] * w1 + c[D + 8] * w2 + c[D + 9] * w3 + c[D + 10] * w4 + c[D + 11] * w5)
-              + WB * ctsf)
-        f2 = (t2 - (p * a1 - q * a0)
-              + (c[D + 12] * w0 + c[D + 13] * w1 + c[D + 14] * w2 + c[D + 15] * w3 + c[D + 16] * w4 + c[D + 17] * w5)
-              + WB * ctcf)
-        f3 = (t3 - (v * a2 - w * a1 + q * b2 - r * b1)
-              + (c[D + 18] * w0 + c[D + 19] * w1 + c[D + 20] * w2 + c[D + 21] * w3 + c[D + 22] * w4 + c[D + 23] * w5)
-              - (-yw * ctcf + zw * ctsf))
-        f4 = (t4 - (w * a0 - u * a2 + r * b0 - p * b2)
-              + (c[D + 24] * w0 + c[D + 25] * w1 + c[D + 26] * w2 + c[D + 27] * w3 + c[D + 28] * w4 + c[D + 29] * w5)
-              - (zw * st + xw * ctcf))
-        f5 = (t5 - (u * a1 - v * a0 + p * b1 - q * b0)
-              + (c[D + 30] * w0 + c[D + 31] * w1 + c[D + 32] * w2 + c[D + 33] * w3 + c[D + 34] * w4 + c[D + 35] * w5)
-              - (-xw * ctsf - yw * st))
-        nd0 = c[N] * f0 + c[N + 1] * f1 + c[N + 2] * f2 + c[N + 3] * f3 + c[N + 4] * f4 + c[N + 5] * f5
-        nd1 = c[N + 6] * f0 + c[N + 7] * f1 + c[N + 8] * f2 + c[N + 9] * f3 + c[N + 10] * f4 + c[N + 11] * f5
-        nd2 = c[N + 12] * f0 + c[N + 13] * f1 + c[N + 14] * f2 + c[N + 15] * f3 + c[N + 16] * f4 + c[N + 17] * f5
-        nd3 = c[N + 18] * f0 + c[N + 19] * f1 + c[N + 20] * f2 + c[N + 21] * f3 + c[N + 22] * f4 + c[N + 23] * f5
-        nd4 = c[N + 24] * f0 + c[N + 25] * f1 + c[N + 26] * f2 + c[N + 27] * f3 + c[N + 28] * f4 + c[N + 29] * f5
-        nd5 = c[N + 30] * f0 + c[N + 31] * f1 + c[N + 32] * f2 + c[N + 33] * f3 + c[N + 34] * f4 + c[N + 35] * f5
+        f0 = (t0 - (q * a2 - r * a1) + d0 - WB * st)
+        f1 = (t1 - (r * a0 - p * a2) + d1 + WB * ctsf)
+        f2 = (t2 - (p * a1 - q * a0) + d2 + WB * ctcf)
+        f3 = (t3 - (v * a2 - w * a1 + q * b2 - r * b1) + d3 - (-yw * ctcf + zw * ctsf))
+        f4 = (t4 - (w * a0 - u * a2 + r * b0 - p * b2) + d4 - (zw * st + xw * ctcf))
+        f5 = (t5 - (u * a1 - v * a0 + p * b1 - q * b0) + d5 - (-xw * ctsf - yw * st))
+        nd0, nd1, nd2, nd3, nd4, nd5 = _rows(c, N, f0, f1, f2, f3, f4, f5)   # M^-1 force
         if t - t_ins < 0.5:                               # attitude (and rate) injection
             d = em0 - x3
             ed3 += ar * atan2(sin(d), cos(d))
@@ -380,6 +356,6 @@ def _fused_tick(xp, t_pch, t_end, tau, cp, dep, ins, t, f, cf, phases, out):
 
 # called as pch_advance(x, t, t_end, tau, c, dep, ins) -> t: compiled, or interpreted while
 # a child compiles it on a cold cache (auv/jit.py)
-pch_advance = BackgroundKernel(_pch_advance, __name__)
-lyapunov_advance = BackgroundKernel(_lyapunov_advance, __name__)
-fused_tick = BackgroundKernel(_fused_tick, __name__, _pch_advance=_pch_advance)
+pch_advance = BackgroundKernel(_pch_advance, __name__, _rows=_rows)
+lyapunov_advance = BackgroundKernel(_lyapunov_advance, __name__, _rows=_rows)
+fused_tick = BackgroundKernel(_fused_tick, __name__, _pch_advance=_pch_advance, _rows=_rows)
