@@ -27,7 +27,10 @@ from tests.conftest import ROOT
 
 SC = ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml"
 DURATION = 900.0                  # s of sim time: ~1-2 min of lockstep here, the kill lands early
-OVER = {"reference": {"t_ramp": 5.0}, "controller": {"form": "bounded"}}   # as auv hil runs it
+# as auv hil runs it; metrics from 20 s (not the scenario's 100 s): the kill lands 50-130 s of
+# sim time into the run (8 s of wall at 6-16x), and the report and the batch run it is compared
+# with score spans that differ by the last second or so, which must not hold all of the window
+OVER = {"reference": {"t_ramp": 5.0}, "controller": {"form": "bounded"}, "t_settle": 20.0}
 KILL_AFTER_S = 8.0                # s of wall time after the autopilot's "start:"
 FLUSH_SLACK_S = 2.5               # s of wall time the killed file may miss (1 s flush + margin)
 
