@@ -14,8 +14,12 @@ import numpy as np  # noqa: E402
 
 from plant_sim import CurrentConfig, Plant, simulate  # noqa: E402
 from sensors import build_sensors, load_sensor_config  # noqa: E402
-from auv.vehicle.model import VehicleModel, load_vehicle  # noqa: E402
-from auv.vehicle.processes import GaussMarkov  # noqa: E402
+if (Path(ROOT) / "vehicle").is_dir():                  # the layout before 8506003 (625a81c)
+    from vehicle.model import VehicleModel, load_vehicle  # noqa: E402
+    from vehicle.processes import GaussMarkov  # noqa: E402
+else:
+    from auv.vehicle.model import VehicleModel, load_vehicle  # noqa: E402
+    from auv.vehicle.processes import GaussMarkov  # noqa: E402
 
 N = int(sys.argv[3]) if len(sys.argv) > 3 else 3000
 

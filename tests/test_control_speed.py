@@ -14,6 +14,7 @@ from autopilot.control.base import ControlOutput, SafeController
 from autopilot.guidance.trajectories import Reference
 from tests import control_replay
 from tests.conftest import ROOT
+from tests.references import recording, stand_in_warning
 
 RECORDED = ROOT / "tests" / "data" / "control_replay.npz"
 
@@ -21,12 +22,16 @@ RECORDED = ROOT / "tests" / "data" / "control_replay.npz"
 # left to right: the controllers' outputs may differ in the last bits (measured: at most
 # 1.5e-14 of max(|value|, 1); the guidance, LOS, trajectories and allocation are identical).
 CONTROLLER_REL = 1e-12
+STAND_IN_REL = 1e-9
 
 
 @pytest.fixture(scope="module")
 def replay():
-    rec = dict(np.load(RECORDED))
-    return rec, control_replay.run(rec)
+    """(recording, replay, own): the recording made on this kind of machine (own), or on a
+    machine kind without one the first recording (tests/references.py)."""
+    path, own = recording(RECORDED)
+    rec = dict(np.load(path))
+    return rec, control_replay.run(rec), own
 
 
 def _controller_key(k: str) -> bool:
@@ -34,7 +39,7 @@ def _controller_key(k: str) -> bool:
 
 
 def test_the_recording_covers_every_law_form_and_guidance_stage(replay):
-    rec, new = replay
+    rec, new, _ = replay
     assert set(rec) == set(new)
     names = {k.split("/")[0] for k in rec}
     assert {"pch_literal", "pch_tracking", "pch_l2", "pch_adaptive", "pch_adaptive_thesis", "upch",
@@ -48,20 +53,26 @@ def test_the_recording_covers_every_law_form_and_guidance_stage(replay):
 
 
 def test_guidance_los_trajectories_and_allocation_are_bit_identical(replay):
-    rec, new = replay
+    rec, new, own = replay
     diff = [k for k in rec if not _controller_key(k) and not np.array_equal(rec[k], new[k])]
-    assert diff == []
+    if diff and not own:
+        stand_in_warning(RECORDED, "python tests/record_references.py")
+        for k in diff:
+            np.testing.assert_allclose(new[k], rec[k], rtol=STAND_IN_REL, atol=STAND_IN_REL, err_msg=k)
+    else:
+        assert diff == []
 
 
 def test_controllers_match_the_recording_to_the_last_bits(replay):
-    rec, new = replay
+    rec, new, own = replay
+    rel = CONTROLLER_REL if own else STAND_IN_REL
     worst = {}
     for k in rec:
         if _controller_key(k):
             a, b = rec[k], new[k]
             assert a.shape == b.shape, k
             worst[k] = float(np.max(np.abs(a - b) / np.maximum(np.abs(a), 1.0), initial=0.0))
-    assert max(worst.values()) <= CONTROLLER_REL, {k: v for k, v in worst.items() if v > CONTROLLER_REL}
+    assert max(worst.values()) <= rel, {k: v for k, v in worst.items() if v > rel}
     # the same to the bit where no sum of products is involved: the desired pose passed through
     assert all(np.array_equal(rec[k], new[k]) for k in rec if _controller_key(k) and k.endswith("/eta_d"))
 

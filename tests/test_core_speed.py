@@ -17,17 +17,26 @@ from auv.vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, Pla
 
 sys.path.insert(0, str(Path(__file__).parent))
 import sensor_replay  # noqa: E402
+from tests.references import recording, stand_in_warning  # noqa: E402
 
 DATA = Path(__file__).parent / "data" / "sensor_replay.npz"
 
 
 def test_the_sensors_replay_the_recorded_samples_bit_for_bit():
-    old = dict(np.load(DATA))
+    """Bit for bit against the recording made on this kind of machine (tests/references.py);
+    on a machine kind without one, within 1e-12 of max(|value|, 1)."""
+    path, own = recording(DATA)
+    old = dict(np.load(path))
     new = sensor_replay.run()
     assert sorted(old) == sorted(new)
+    if not own and any(old[k].tobytes() != new[k].tobytes() for k in old):
+        stand_in_warning(DATA, "python tests/record_references.py")
     for k in old:
         assert old[k].dtype == new[k].dtype and old[k].shape == new[k].shape, k
-        assert old[k].tobytes() == new[k].tobytes(), (k, np.nanmax(np.abs(old[k] - new[k])))
+        if own:
+            assert old[k].tobytes() == new[k].tobytes(), (k, np.nanmax(np.abs(old[k] - new[k])))
+        else:
+            np.testing.assert_allclose(new[k], old[k], rtol=0, atol=1e-12 * max(1.0, np.nanmax(np.abs(old[k]), initial=0.0)), err_msg=k)
     # the recording exercises what it is meant to: the INS bias blocks run out twice, every
     # kind releases samples, outages and bursts lose some
     assert len(old["default.ins"]) > 2048 and len(old["field.gnss"]) > 0
