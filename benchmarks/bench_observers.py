@@ -3,7 +3,15 @@ depth sample every 5th step and a beacon fix every 50th) for each observer, this
 code against an old copy measured in a subprocess in the same invocation, and their ratio.
 Target (issue 15): <= 25 us per update, on this 2-core machine (where the issue measured
 42-99 us). Each figure is the minimum over ``--repeats`` runs of ``--n`` updates
-(``time.process_time``). Prints figures only.
+(``time.thread_time``: the CPU time of the thread that runs the updates). Prints figures only.
+
+Each run builds its observer first, and building the Lyapunov observer (its gain design in
+scipy) leaves one of OpenBLAS's worker threads spinning for up to a second: measured with the
+process's CPU time, as this benchmark did, that doubled every figure taken in the second after
+it (the runs go round the observers, so most of them), and on the 2-core machine the spinning
+worker slows the measuring thread too (PCH 18-19 us instead of 9). The benchmark therefore runs
+with one BLAS thread (``OPENBLAS_NUM_THREADS=1``, set before numpy loads, in both
+interpreters). The observers' updates make no BLAS call large enough to be threaded.
 
     python benchmarks/bench_observers.py                       # old = commit 625a81c (git archive)
     python benchmarks/bench_observers.py --old /tmp/wt_head    # old = a checkout on disk
@@ -12,12 +20,15 @@ Target (issue 15): <= 25 us per update, on this 2-core machine (where the issue 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tarfile
 import tempfile
 import time
 from pathlib import Path
+
+os.environ["OPENBLAS_NUM_THREADS"] = "1"     # before numpy loads (see the module doc)
 
 ROOT = Path(__file__).resolve().parents[1]
 OLD_REV = "625a81c"          # the code before issue 15
@@ -78,10 +89,10 @@ class Bench:
         obs = self.makers[name]()
         stream = self.stream if stream is None else stream
         tau = self.tau
-        c0 = time.process_time()
+        c0 = time.thread_time()
         for t, s in stream:
             obs.update(t, s, tau)
-        return (time.process_time() - c0) / len(stream) * 1e6
+        return (time.thread_time() - c0) / len(stream) * 1e6
 
 
 def old_checkout(args: argparse.Namespace, tmp: Path) -> Path | None:

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from autopilot.observers.ekf import EKF, EKFGains, ModelConstants, f_and_jacobian
+from autopilot.observers.ekf import EKF, EKFGains, ModelConstants, _selection, f_and_jacobian, selection_matrix
 from autopilot.observers.fused import FusedObserver
 from autopilot.observers.kernels import kf_update
 from autopilot.observers.lyapunov import chain_matrices, chain_transition
@@ -100,9 +100,9 @@ def test_the_compiled_kalman_update_is_the_joseph_form(m):
     n = 18
     L = rng.normal(size=(n, n))
     P = L @ L.T / n + np.eye(n) * 0.01
-    H = np.zeros((m, n))
-    for i in range(m):
-        H[i, rng.choice(n, size=1 + i % 2, replace=False)] = 1.0
+    H_cols = _selection([tuple(rng.choice(n, size=1 + i % 2, replace=False)) for i in range(m)])
+    H = selection_matrix(H_cols)
+    assert H.sum() == sum(1 + i % 2 for i in range(m))
     R = rng.uniform(0.01, 0.1, size=m)
     x = rng.normal(size=n)
     innov = rng.normal(size=m) * 0.1
@@ -115,14 +115,59 @@ def test_the_compiled_kalman_update_is_the_joseph_form(m):
     nis_ref = innov @ np.linalg.solve(S, innov)
     work = (np.zeros((n, m)), np.zeros((m, m)), np.zeros((m, m + n + 1)), np.zeros((n, m)))
     x1, P1 = x.copy(), P.copy()
-    nis = kf_update(x1, P1, H, R, innov, 0.0, 3, 6, *work)
+    nis = kf_update(x1, P1, H_cols, R, innov, 0.0, 3, 6, *work)
     assert nis == pytest.approx(nis_ref, rel=1e-10)
     assert np.allclose(x1, x_ref, rtol=1e-10, atol=1e-12)
     assert np.allclose(P1, P_ref, rtol=1e-9, atol=1e-12) and np.array_equal(P1, P1.T)
     # the gate: an innovation beyond it leaves x and P as they were
     x2, P2 = x.copy(), P.copy()
-    assert kf_update(x2, P2, H, R, innov, 0.5 * nis_ref, 3, 6, *work) == pytest.approx(-nis_ref, rel=1e-10)
+    assert kf_update(x2, P2, H_cols, R, innov, 0.5 * nis_ref, 3, 6, *work) == pytest.approx(-nis_ref, rel=1e-10)
     assert np.array_equal(x2, x) and np.array_equal(P2, P)
+
+
+def test_the_ekf_kernels_compiled_are_their_interpreted_code_bit_for_bit(mares):
+    """The EKF's prediction (vector field, Jacobian, covariance: kernels.ekf_predict with
+    ekf_field and ekf_nu_terms) and its INS update (kernels.ekf_ins_update with kf_update),
+    compiled and run by the interpreter (auv.jit.interpreted), on 40 random states and
+    covariances: x and P equal bit for bit; and a late fix and a depth update through the
+    observer leave P symmetric."""
+    from autopilot.observers import kernels
+    from auv.jit import interpreted
+    predict_py = interpreted(kernels.ekf_predict, ekf_field=kernels.ekf_field,
+                             ekf_nu_terms=kernels.ekf_nu_terms)
+    ins_py = interpreted(kernels.ekf_ins_update, kf_update=kernels.kf_update)
+    obs = EKF(mares, EKFGains(), np.zeros(6))
+    mc = obs._mc
+    rng = np.random.default_rng(21)
+    for _ in range(40):
+        eta, nu = _random_state(rng)
+        x = np.r_[eta, nu, rng.normal(size=6) * 0.003]
+        L = rng.normal(size=(18, 18))
+        P = L @ L.T / 18 + np.eye(18) * 1e-3
+        tau = rng.normal(size=6) * [5, 5, 5, 0.5, 0.5, 0.5]
+        dt = rng.uniform(0.001, 0.05)
+        out = []
+        for fn in (kernels.ekf_predict, predict_py):
+            xx, PP = x.copy(), P.copy()
+            work = tuple(np.zeros_like(w) if w.dtype == float else w for w in obs._work_predict)
+            fn(xx, PP, tau, dt, obs._bias_rate, obs._Qc_diag, mc.WB, obs._rW, mc.M, mc.M_inv, mc.D, *work)
+            out.append((xx, PP))
+        assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
+        z = [eta[3:] + rng.normal(size=3) * 0.01, nu[3:] + rng.normal(size=3) * 0.01,
+             nu[:3] + rng.normal(size=3) * 0.05]
+        res = []
+        for fn in (kernels.ekf_ins_update, ins_py):
+            xx, PP = x.copy(), P.copy()
+            work = tuple(np.zeros_like(w) for w in obs._work_update[9])
+            nis = fn(xx, PP, *z, obs._H_ins, obs._R_ins, np.zeros(9), *work)
+            res.append((nis, xx, PP))
+        assert res[0][0] == res[1][0] > 0.0
+        assert np.array_equal(res[0][1], res[1][1]) and np.array_equal(res[0][2], res[1][2])
+        assert np.array_equal(res[0][2], res[0][2].T)
+    obs.update(1.0, [DepthSample(0.99, 1.0, 0.3), BeaconFix(0.7, 1.0, np.array([0.5, 0.2, 0.0]), 0.5)],
+               np.zeros(6))
+    assert obs.accepted_fixes == 1 and obs.nis_count["depth"] == 1
+    assert np.array_equal(obs.P, obs.P.T) and np.all(np.linalg.eigvalsh(obs.P) > 0)
 
 
 @pytest.mark.parametrize("gyro", [True, False])

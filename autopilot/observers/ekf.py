@@ -7,10 +7,10 @@ INS measures z_att = eta2 + b_att + v, z_vel = nu1 + b_vel + v with the white no
 (Treating the bias as white noise, as before, left the covariance of phi/theta/psi at ~0.65 mrad
 while the errors were 2.1 / 1.25 / 3.25 mrad: heading NEES ~25.) The gyro bias (0.0005 rad/s)
 is left in r_rate. Prediction: the nominal model (eq 2.14-2.15) with forward Euler, covariance
-with the analytic Jacobian of that vector field (``f_and_jacobian``, scalar math, tested
-against a central finite difference; the bias blocks are diagonal). The covariance algebra is
-compiled (``kernels.ekf_predict``, ``kernels.kf_update``: Joseph form; H of the INS, depth and
-fix channels built once). Updates: INS
+with the analytic Jacobian of that vector field (``f_and_jacobian``, tested against a central
+finite difference; the bias blocks are diagonal), all in one compiled call per step
+(``kernels.ekf_predict``); the Kalman update is compiled too (``kernels.kf_update``: Joseph
+form; H of the INS, depth and fix channels, rows of ones, built once). Updates: INS
 (attitude, rates, body velocity), depth, beacon fixes (horizontal position). GNSS fixes (at the
 surface) are taken exactly as beacon fixes, with their own sigma, and are also counted in
 ``gnss_accepted`` / ``gnss_rejected``. Beacon latency is
@@ -43,7 +43,6 @@ from typing import Sequence
 
 import numpy as np
 
-from auv.vehicle.kinematics import J1_rows
 from auv.vehicle.messages import DepthSample, InsSample, PositionFix, SensorSample
 from auv.vehicle.model import VehicleModel
 
@@ -67,12 +66,6 @@ class ModelConstants:
         self.D = np.ascontiguousarray(model.params.D_derivs, dtype=float)
 
 
-# flat indices (12 x 12, row-major) of the entries f_and_jacobian writes, in its order
-_A_KINEMATIC = np.array([12 * i + j for i, cols in enumerate([
-    (3, 4, 5, 6, 7, 8), (3, 4, 5, 6, 7, 8), (3, 4, 6, 7, 8), (3, 4, 9, 10, 11), (3, 10, 11),
-    (3, 4, 10, 11), (4,), (3, 4), (3, 4), (3, 4), (3, 4), (3, 4)]) for j in cols])
-
-
 def f_and_jacobian(x: Sequence[float], tau: Sequence[float], c: ModelConstants,
                    full: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """f(x) = [J(eta) nu; M^-1 (tau - C(nu) nu - D(nu) nu - g(eta))] (eqs 2.14-2.15, no bias,
@@ -83,40 +76,14 @@ def f_and_jacobian(x: Sequence[float], tau: Sequence[float], c: ModelConstants,
     - d nu_dot/d eta = -M^-1 dg/d(phi, theta) (eq 5.5);
     - d nu_dot/d nu = -M^-1 (dc/dnu + dd/dnu) (``kernels.ekf_nu_terms``).
     With ``full`` False, f[6:] is tau - g(eta) and the lower rows of A hold dg/d(phi, theta) in
-    columns 3-4 and nothing else: what ``kernels.ekf_nu_terms`` completes (``ekf_predict``
-    calls it)."""
-    phi, th, psi, u, v, w, p, q, r = x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11]
-    cf, sf, ct, st, cp, sp, tt = (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
-                                  math.cos(psi), math.sin(psi), math.tan(th))
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)
-    j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
-    n0 = r00 * u + r01 * v + r02 * w
-    n1 = r10 * u + r11 * v + r12 * w
-    n2 = r20 * u + r21 * v + r22 * w
-    sc2 = (sf * q + cf * r) / (ct * ct)
-    k0, k1, k2 = cf * w + sf * v, -sf * u, -cf * u             # k x nu1
-    WB, (xw, yw, zw) = c.WB, c.rW
-    ctsf, ctcf = ct * sf, ct * cf
-    # nu_dot's part here: tau - g(eta) (eq 5.5); kernels.ekf_nu_terms makes it M^-1 (. - C nu - D nu)
-    f = np.array([n0, n1, n2, p + j01 * q + j02 * r, cf * q - sf * r, j21 * q + j22 * r,
-                  tau[0] - WB * st, tau[1] + WB * ctsf, tau[2] + WB * ctcf,
-                  tau[3] - (-yw * ctcf + zw * ctsf), tau[4] - (zw * st + xw * ctcf),
-                  tau[5] - (-xw * ctsf - yw * st)])
-    A = np.zeros((12, 12))
-    A.flat[_A_KINEMATIC] = (                               # rows 0-5, columns 3-11 (see _A_KINEMATIC)
-        r01 * -w + r02 * v, r00 * k0 + r01 * k1 + r02 * k2, -n1, r00, r01, r02,
-        r11 * -w + r12 * v, r10 * k0 + r11 * k1 + r12 * k2, n0, r10, r11, r12,
-        r21 * -w + r22 * v, r20 * k0 + r21 * k1 + r22 * k2, r20, r21, r22,
-        cf * tt * q - sf * tt * r, sc2, 1.0, j01, j02,
-        -sf * q - cf * r, cf, -sf,
-        cf / ct * q - sf / ct * r, sc2 * st, j21, j22,
-        # rows 6-11, columns 3-4: dg/d(phi, theta) (eq 5.5)
-        WB * ct, -WB * ctcf, WB * st * sf, WB * ctsf, WB * st * cf,
-        yw * ctsf + zw * ctcf, yw * st * cf - zw * st * sf, -xw * ctsf, zw * ct - xw * st * cf,
-        -xw * ctcf, xw * st * sf - yw * ct)
+    columns 3-4 and nothing else. The compiled ``kernels.ekf_field`` and ``ekf_nu_terms``
+    compute it (the EKF's prediction, ``kernels.ekf_predict``, calls the same two)."""
+    from .kernels import ekf_field, ekf_nu_terms   # here: numba costs ~0.35 s of a start without the EKF
+    xa = np.array(x[:12], dtype=float)
+    f, A = np.zeros(12), np.zeros((12, 12))
+    ekf_field(xa, np.array(tau, dtype=float), c.WB, np.array(c.rW), f, A)
     if full:
-        from .kernels import ekf_nu_terms      # here: numba costs ~0.35 s of a start without the EKF
-        ekf_nu_terms(np.array(x[:12], dtype=float), f, A, c.M, c.M_inv, c.D)
+        ekf_nu_terms(xa, f, A, c.M, c.M_inv, c.D)
     return f, A
 
 
@@ -139,11 +106,20 @@ class EKFGains:
 N_X = 18                                                   # eta, nu, b_att, b_vel
 
 
-def _selection(m: int, pairs: Sequence[tuple[int, ...]]) -> np.ndarray:
-    """H (m x N_X) with H[i, j] = 1 for every state j of pairs[i]."""
-    H = np.zeros((m, N_X))
-    for i, cols in enumerate(pairs):
-        H[i, list(cols)] = 1.0
+def _selection(pairs: Sequence[tuple[int, ...]]) -> np.ndarray:
+    """The measurement matrix H with H[i, j] = 1 for every state j of pairs[i] (zero elsewhere)
+    as ``kernels.kf_update`` takes it: row i's states, ascending, -1 padded."""
+    cols = np.full((len(pairs), max(map(len, pairs))), -1, dtype=np.int64)
+    for i, js in enumerate(pairs):
+        cols[i, :len(js)] = sorted(js)
+    return cols
+
+
+def selection_matrix(cols: np.ndarray) -> np.ndarray:
+    """The dense H (m x N_X) of a ``_selection``."""
+    H = np.zeros((cols.shape[0], N_X))
+    for i, js in enumerate(cols):
+        H[i, js[js >= 0]] = 1.0
     return H
 
 
@@ -152,6 +128,7 @@ class EKF(FixBookkeeping):
                  nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
         from . import kernels                  # here: numba costs ~0.35 s of a start without the EKF
         self._kf_update, self._ekf_predict = kernels.kf_update, kernels.ekf_predict
+        self._ekf_ins_update = kernels.ekf_ins_update
         self.model = model
         self.k = gains
         self.x = np.concatenate([eta0, np.zeros(6) if nu0 is None else nu0, np.zeros(6)]).astype(float)
@@ -168,15 +145,18 @@ class EKF(FixBookkeeping):
         self._book = Ledger(extra=("late_dropped", "gnss_accepted", "gnss_rejected"))
         self._mc = ModelConstants(model)
         # measurement matrices: INS [attitude + its bias, rates, body velocity + its bias], depth, fix
-        self._H_ins = _selection(9, [(3 + i, 12 + i) for i in range(3)] + [(9 + i,) for i in range(3)]
+        self._H_ins = _selection([(3 + i, 12 + i) for i in range(3)] + [(9 + i,) for i in range(3)]
                                  + [(6 + i, 15 + i) for i in range(3)])
         self._R_ins = np.array([gains.r_att] * 3 + [gains.r_rate] * 3 + [gains.r_vel] * 3)
-        self._H_depth = _selection(1, [(2,)])
+        self._H_depth = _selection([(2,)])
         self._R_depth = np.array([gains.r_depth])
-        self._H_fix = _selection(2, [(0,), (1,)])
-        # work arrays of the kernels (they allocate nothing): predict F, F P; per update size m
-        # P H^T, S, [S | (P H^T)^T | innov], K S
-        self._work_predict = (np.zeros((N_X, N_X)), np.zeros((N_X, N_X)))
+        self._H_fix = _selection([(0,), (1,)])
+        # work arrays of the kernels (they allocate nothing): predict f, A, F, F P; per update
+        # size m P H^T, S, [S | (P H^T)^T | innov], K S
+        self._rW = np.array(self._mc.rW)
+        self._innov_ins = np.zeros(9)
+        self._work_predict = (kernels.F_COLS, np.zeros(12), np.zeros((12, 12)), np.zeros((N_X, N_X)),
+                              np.zeros((N_X, N_X)))
         self._work_update = {m: (np.zeros((N_X, m)), np.zeros((m, m)), np.zeros((m, m + N_X + 1)),
                                  np.zeros((N_X, m))) for m in (1, 2, 9)}
 
@@ -187,6 +167,7 @@ class EKF(FixBookkeeping):
 
     def _update(self, H: np.ndarray, R_diag: np.ndarray, innov: np.ndarray,
                 gate: bool = False, channel: str = "ins") -> bool:
+        """A Kalman update with H (a ``_selection``)."""
         nis = self._kf_update(self.x, self.P, H, R_diag, innov, self.k.gate_chi2 if gate else 0.0, 3, 6,
                         *self._work_update[H.shape[0]])
         if nis < 0.0:
@@ -195,15 +176,14 @@ class EKF(FixBookkeeping):
         self.nis_count[channel] += 1
         return True
 
-    def _predict_to(self, t: float, tau: list[float]) -> None:
+    def _predict_to(self, t: float, tau: np.ndarray) -> None:
         """x' = f(x, tau), b' = -b / T and P' = F P F^T + Qc dt over dt = t - self.t (one Euler
-        step; the bias blocks of F are 1 - dt / T)."""
+        step; the bias blocks of F are 1 - dt / T): one call of ``kernels.ekf_predict``."""
         dt = t - self.t
         if dt > 0:
             mc = self._mc
-            f, A = f_and_jacobian(self.x[:12].tolist(), tau, mc, full=False)
-            self._ekf_predict(self.x, self.P, f, A, dt, self._bias_rate, self._Qc_diag, mc.M, mc.M_inv, mc.D,
-                        *self._work_predict)
+            self._ekf_predict(self.x, self.P, tau, dt, self._bias_rate, self._Qc_diag, mc.WB, self._rW,
+                              mc.M, mc.M_inv, mc.D, *self._work_predict)
             self.t = t
 
     @property
@@ -218,11 +198,16 @@ class EKF(FixBookkeeping):
             return np.concatenate([s.euler, s.omega, s.velocity])
         return np.array([s.depth], dtype=float)
 
-    def _sample(self, s: InsSample | DepthSample, t: float, tau: list[float]) -> None:
+    def _sample(self, s: InsSample | DepthSample, t: float, tau: np.ndarray) -> None:
         """Predict to s.t_meas (at most t) and apply s there, or at the filter time if late."""
         book = self._book
         ins = isinstance(s, InsSample)
-        if not (all_finite(s.euler, s.omega, s.velocity) if ins else math.isfinite(s.depth)):
+        if ins:
+            e, w, v = s.euler, s.omega, s.velocity
+            ok = e.shape == w.shape == v.shape == (3,) and all_finite(e, w, v)
+        else:
+            ok = math.isfinite(s.depth)
+        if not ok:
             book.n["rejected_samples"] += 1
             return
         if not book.is_new(s):
@@ -232,19 +217,13 @@ class EKF(FixBookkeeping):
         elif self.t - s.t_meas > self.k.max_age:
             book.n["late_dropped"] += 1
             return
-        x = self.x.tolist()
-        if ins:                     # innovation z - H x, the attitude part wrapped
-            e0, e1, e2 = s.euler.tolist()
-            w0, w1, w2 = s.omega.tolist()
-            v0, v1, v2 = s.velocity.tolist()
-            d0, d1, d2 = e0 - (x[3] + x[12]), e1 - (x[4] + x[13]), e2 - (x[5] + x[14])
-            atan2, sin, cos = math.atan2, math.sin, math.cos
-            innov = np.array([atan2(sin(d0), cos(d0)), atan2(sin(d1), cos(d1)), atan2(sin(d2), cos(d2)),
-                              w0 - x[9], w1 - x[10], w2 - x[11],
-                              v0 - (x[6] + x[15]), v1 - (x[7] + x[16]), v2 - (x[8] + x[17])])
-            self._update(self._H_ins, self._R_ins, innov, channel="ins")
+        if ins:                     # innovation z - H x (the attitude part wrapped) and update
+            nis = self._ekf_ins_update(self.x, self.P, e, w, v, self._H_ins, self._R_ins, self._innov_ins,
+                                       *self._work_update[9])
+            self.nis_sum["ins"] += nis
+            self.nis_count["ins"] += 1
         else:
-            self._update(self._H_depth, self._R_depth, np.array([s.depth - x[2]]), channel="depth")
+            self._update(self._H_depth, self._R_depth, np.array([s.depth - self.x[2]]), channel="depth")
         book.taken(s)
 
     def _fix(self, s: PositionFix) -> None:
@@ -268,7 +247,7 @@ class EKF(FixBookkeeping):
         for the next call."""
         if self._book.going_back(t, self.t, samples):
             return Estimate(self.t, self.x[:6].copy(), self.x[6:12].copy())
-        tau = self._book.finite_tau_list(tau)
+        tau = self._book.finite_tau(tau)
         todo = self._book.admit(self._book.release(samples))
         # application time: t_meas for INS / depth (capped at t), t for fixes; stable, so equal
         # times keep the arrival order
@@ -280,6 +259,8 @@ class EKF(FixBookkeeping):
                 self._fix(s)
             elif isinstance(s, (InsSample, DepthSample)):
                 self._sample(s, t, tau)
-        self._predict_to(t, tau)
+        if t > self.t:
+            self._predict_to(t, tau)
         self._hist.append(self.t, self.x[:2])
-        return Estimate(self.t, self.x[:6].copy(), self.x[6:12].copy())
+        x = self.x[:12].copy()                             # one array; eta, nu are views of it
+        return Estimate(self.t, x[:6], x[6:])
