@@ -211,14 +211,14 @@ def kf_update(x, P, H_cols, R_diag, innov, gate, wrap_lo, wrap_hi, PHt, S, aug, 
             aug[a, m + i] = PHt[i, a]
         aug[a, m + n] = innov[a]
     w = m + n + 1
-    for c in range(m):
+    for c in range(m):                                 # (columns left of c are done: unread)
         d = aug[c, c]
-        for j in range(w):
+        for j in range(c, w):
             aug[c, j] /= d
         for i in range(m):
             if i != c:
                 fct = aug[i, c]
-                for j in range(w):
+                for j in range(c, w):
                     aug[i, j] -= fct * aug[c, j]
     nis = 0.0
     for a in range(m):
@@ -234,11 +234,12 @@ def kf_update(x, P, H_cols, R_diag, innov, gate, wrap_lo, wrap_hi, PHt, S, aug, 
             KS[i, c] = acc
     for i in range(wrap_lo, wrap_hi):
         x[i] = math.atan2(math.sin(x[i]), math.cos(x[i]))
+    K = aug[:, m:m + n].T                              # K (n x m), a view: K[i, c] = aug[c, m + i]
     for i in range(n):
         for j in range(i, n):
             acc = P[i, j]
             for c in range(m):
-                acc += -aug[c, m + i] * PHt[j, c] - PHt[i, c] * aug[c, m + j] + KS[i, c] * aug[c, m + j]
+                acc += -K[i, c] * PHt[j, c] - PHt[i, c] * K[j, c] + KS[i, c] * K[j, c]
             P[i, j] = acc
             P[j, i] = acc
     return nis
