@@ -198,8 +198,8 @@ def _rt_run(rate: float, rt_duration: float, out: Path, extra: list[str],
 
 def _realtime(con: Console, rt_duration: float, load: int, tmp: Path,
               compare_with: Path | None, rt_priority: int, mcap_compare: bool = False) -> None:
-    """The loop at 50, 200 and 400 Hz with normal scheduling, 400 Hz at SCHED_FIFO
-    (``--rt-priority``), and with ``compare_with`` 400 Hz on that checkout's code; then the
+    """The loop at 50, 200 and 400 Hz with normal scheduling (``--rt-priority 0``), 400 Hz at
+    SCHED_FIFO (``--rt-priority``, the autopilot's default where it may), and with ``compare_with`` 400 Hz on that checkout's code; then the
     stall breakdown of each run (auv/hil/stalls.py) and the autopilot process's CPU use."""
     rt = Table(title=f"realtime, {rt_duration:g} s per run (zenoh), "
                      + (f"{load} busy-loop processes alongside" if load else "no added load"))
@@ -207,9 +207,10 @@ def _realtime(con: Console, rt_duration: float, load: int, tmp: Path,
               "compute p50 / p99 [ms]", "overruns", "cmd timeouts / safe events",
               "sensor->command p50 / p99 / max [ms]", "autopilot CPU [%]"):
         rt.add_column(c, justify="right")
-    runs = [(f"{r:g} Hz", r, [], None) for r in (50.0, 200.0, 400.0)]
+    normal = ["--rt-priority", "0"]       # the autopilot's default is SCHED_FIFO where permitted
+    runs = [(f"{r:g} Hz", r, normal, None) for r in (50.0, 200.0, 400.0)]
     if mcap_compare:                       # the same 400 Hz run without the MCAP logs
-        runs.append(("400 Hz, --no-mcap", 400.0, ["--no-mcap"], None))
+        runs.append(("400 Hz, --no-mcap", 400.0, [*normal, "--no-mcap"], None))
     runs.append((f"400 Hz, FIFO {rt_priority}", 400.0, ["--rt-priority", str(rt_priority)], None))
     if compare_with is not None:
         runs.insert(2, ("400 Hz, before", 400.0, [], compare_with))

@@ -154,6 +154,11 @@ def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
     p, n = 0.1, ins["measured"]
     assert abs(ins["dropped"] / n - p) < 4 * np.sqrt(p * (1 - p) / n)
     assert ps["cmd_timeouts"] == 0 and ast["safe_events"] == 0
+    # the loop's threads at SCHED_FIFO 20 by default, where a process may (CAP_SYS_NICE)
+    fifo_ok = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, "
+                              "os.SCHED_FIFO, os.sched_param(20))"], capture_output=True,
+                             timeout=30).returncode == 0
+    assert ast["scheduling"] == "SCHED_FIFO 20" if fifo_ok else ast["scheduling"].startswith("normal (SCHED_FIFO 20")
 
 
 # 3. Faults --------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ leaves it. The log (``autopilot.mcap``; the ``autopilot`` npz chunks with ``--no
 estimates and the law's internal quantities.
 
 Clocks (contract in auv/hil/protocol.md): realtime runs its own deadline scheduler on the
-monotonic clock, with the plant's START time as origin; lockstep steps on each Tick(k) once
+monotonic clock, with the plant's START time as origin, its threads at SCHED_FIFO priority
+``RT_PRIORITY`` where the process may (``--rt-priority``); lockstep steps on each Tick(k) once
 every sample it counts has arrived and answers with command(k).
 """
 from __future__ import annotations
@@ -42,6 +43,10 @@ from autopilot.core import Autopilot, MemoryLog
 from autopilot.factory import build_autopilot, launch_pose
 
 GNSS_TIMEOUT = 3.0     # s of control time: a fix within it is a fix now (three 1 Hz periods)
+# SCHED_FIFO priority of a realtime loop unless --rt-priority says otherwise: at 400 Hz with
+# normal scheduling, 3 ticks in 60 s overran, each when another process had the CPU at the
+# tick's wake-up; at FIFO 20, none (benchmarks/bench_hil.py --rt-only)
+RT_PRIORITY = 20
 
 
 def fitted_sensors(sensors: SensorsSpec | None) -> frozenset[str]:
@@ -126,6 +131,7 @@ class AutopilotProcess:
         self.lockstep_waits = 0
         self.lockstep_busy = Histogram()              # s from a tick's arrival to its command sent
         self._early: list = []
+        self.scheduling = "normal"                    # the realtime loop's (run: tune_thread)
 
     def _warm_up(self) -> None:
         """Throwaway ticks on a copy before READY, through every path a tick takes: every
@@ -303,8 +309,12 @@ class AutopilotProcess:
 
     def run(self) -> None:
         if self.pa.clock != "lockstep":                # (auv/hil/stalls.py measures each stall)
-            for note in tune_thread(self.rt_priority):     # before the writer: it inherits it
+            notes = tune_thread(self.rt_priority)      # before the writer: it inherits it
+            for note in notes:
                 log_event("autopilot", note)
+            refused = [n for n in notes if n.startswith("SCHED_FIFO")]
+            self.scheduling = (f"normal ({refused[0]})" if refused else
+                               f"SCHED_FIFO {self.rt_priority}" if self.rt_priority > 0 else "normal")
             self.log.start_writer()                    # chunk writes off the loop thread
             quiet_gc()                                 # after the warm-up, before the loop
         self.handshake(self.pa.ready_timeout)
@@ -408,7 +418,7 @@ class AutopilotProcess:
             log_event("autopilot", f"log: {log_error}")
         if self.bridge is not None:
             self.bridge.mav.close()
-        out = {"loop": self.stats.summary(), "clock": self.pa.clock,
+        out = {"loop": self.stats.summary(), "clock": self.pa.clock, "scheduling": self.scheduling,
                "stalls": self.stalls.summary() if self.stalls is not None else None,
                "loop_cpu_s": self._loop_cpu[0], "loop_wall_s": self._loop_cpu[1],
                "log": {**self.log.stats(), "error": log_error},
@@ -467,10 +477,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     ap.add_argument("--phase-ms", type=float, default=1.0,
                     help="realtime: tick this long after the sensor instants (default 1 ms)")
-    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
-                    help="realtime: run the loop at SCHED_FIFO priority N (1..99; needs "
-                         "CAP_SYS_NICE), so other processes cannot delay its deadlines "
-                         "(default 0: normal scheduling)")
+    ap.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
+                    help="realtime: run the loop (and the process's other threads) at "
+                         f"SCHED_FIFO priority N, 1..99, so other processes cannot delay its "
+                         f"deadlines (default {RT_PRIORITY}; it needs CAP_SYS_NICE: without it "
+                         "the loop runs with normal scheduling and says so in its log); 0: "
+                         "normal scheduling")
     add_live_args(ap)
     add_mcap_args(ap)
     args = ap.parse_args(argv)
