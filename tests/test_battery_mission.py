@@ -27,10 +27,14 @@ from auv.vehicle.mission import Origin
 ROOT = Path(__file__).resolve().parents[1]
 FIELD = ROOT / "configs" / "scenarios" / "field.yaml"
 ORIGIN = Origin(41.185, -8.705, 0.0)
-T_LOW, T_CRITICAL = 60.0, 80.0          # s of simulation time: the two drains (late enough
+T_LOW, T_CRITICAL = 120.0, 140.0        # s of simulation time: the two drains (late enough
                                         # that the station has armed and set AUTO before the
-                                        # first: 36 s of it passed before AUTO under two busy
-                                        # loops, when the drains were at 30 and 50 s)
+                                        # first: the station's commands take wall time, which
+                                        # lockstep turns into more simulation time the faster
+                                        # it steps: 36 s passed before AUTO under two busy loops
+                                        # when the drains were at 30 and 50 s, 67 s at 24x real
+                                        # time when they were at 60 and 80 s; the 150 m leg at
+                                        # 1 m/s is still being flown at 140 s)
 
 MISSION = f"""
 name: battery_drain
@@ -68,10 +72,11 @@ def run(tmp_path_factory):
         g = Gcs(port)
         g.wait_heartbeat(lambda m: True, timeout=60.0, what="from the vehicle")
         # the streams run on the wall clock, and lockstep runs the dive in a few seconds of it:
-        # the receiver's report, the depth and the sensor health at 10 Hz, so that several of
-        # each fall in the dive however fast the machine steps (at 1 Hz one did, in CI)
+        # the receiver's report, the depth, the sensor health and the battery at 10 Hz, so that
+        # several of each fall in the dive however fast the machine steps (at 1 Hz one did, in
+        # CI; at 24x real time the 20 s between the drains held no BATTERY_STATUS at its 1 Hz)
         for mid in (mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                    mav.MAVLINK_MSG_ID_SYS_STATUS):
+                    mav.MAVLINK_MSG_ID_SYS_STATUS, mav.MAVLINK_MSG_ID_BATTERY_STATUS):
             assert g.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 100_000) == mav.MAV_RESULT_ACCEPTED
         assert g.upload([item(150.0, 0.0, 6.0)]) == mav.MAV_MISSION_ACCEPTED
         arm_when_ready(g, timeout=60.0)
@@ -128,10 +133,11 @@ def test_low_warns_and_the_mission_goes_on_then_critical_surfaces(run):
     t_crit = first(texts, "Failsafe: battery critical: SURFACE")
     assert t_low is not None and t_crit is not None, texts
     # at the monitor's next reading. A STATUSTEXT has no time of its own: it carries the last
-    # vehicle time seen before it, which the 1-10 Hz wall-clock streams leave up to about a
-    # second of sim time stale in lockstep (0.52 s seen in CI): the lower bounds allow for that
-    assert T_LOW - 1.5 <= t_low < T_LOW + 2.0
-    assert T_CRITICAL - 1.5 <= t_crit < T_CRITICAL + 2.0
+    # vehicle time seen before it, which the 10 Hz wall-clock streams leave up to their period
+    # times the lockstep factor stale (0.52 s seen in CI at 10x real time, 1.72 s at 24x): the
+    # lower bounds allow 3 s
+    assert T_LOW - 3.0 <= t_low < T_LOW + 2.0
+    assert T_CRITICAL - 3.0 <= t_crit < T_CRITICAL + 2.0
     modes = run["modes"]
     in_auto = [t for t, m in modes if m == 3]
     assert in_auto and in_auto[0] < t_low                  # AUTO before the low level ...
