@@ -1,6 +1,6 @@
 """Compile (or load from numba's cache) the kernels a closed-loop run calls, before it starts:
-the plant step, the observers' predictions (PCH, fused, Lyapunov), the underactuated law's
-steps (bounded and thesis forms) and the chapter 4 PCH laws' step.
+the plant step, the INS sample, the observers' predictions (PCH, fused, Lyapunov), the
+underactuated law's steps (bounded and thesis forms) and the chapter 4 PCH laws' step.
 For processes whose runs would rather not start interpreted: campaign workers, and the test
 session (on a cold cache, once for all its processes). Not needed elsewhere: on a cold cache
 each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
@@ -29,11 +29,17 @@ def compile_kernels(vehicle: Path = VEHICLE) -> float:
     from auv.vehicle.model import VehicleModel, load_vehicle
     from plant_sim.integrator import plant_kernel
     from plant_sim.plant import Plant
+    from sensors.ins import Ins
+    from sensors.ins_kernel import ins_measure
     m = VehicleModel(load_vehicle(vehicle))
     plant = Plant(m, dt=0.005)
     plant.reset()
     for _ in range(5):
         plant.step(np.zeros(plant.n_u))
+    ins = Ins(np.random.default_rng(0))
+    ins.poll(plant.state)
+    plant.step(np.zeros(plant.n_u))
+    ins.poll(plant.state)
     z = np.zeros(6)
     PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
     FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
@@ -44,7 +50,7 @@ def compile_kernels(vehicle: Path = VEHICLE) -> float:
     pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     thesis = UnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
     thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    for k in (plant_kernel, predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
+    for k in (plant_kernel, ins_measure, predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
               underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
         k.wait()
     # each kernel once more: the ones that waited in the queue compile here
