@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auv.vehicle.messages import InsSample, PlantState
+from auv.vehicle.messages import InsSample, PlantState, adopt
 
 from .base import PeriodicSensor
 from .ins_kernel import ins_measure
@@ -100,9 +100,9 @@ class Ins(PeriodicSensor):
             phi = sd = noise = self._b             # not read (no bias step)
         w = self.rng.standard_normal(9)           # the 3 channels' white noise, in order
         att, omega, vel = np.empty(3), np.empty(3), np.empty(3)
-        pos = self._pos.copy() if h > 0 else self._pos
+        pos = self._pos.copy()                    # the sample's own (made read-only there)
         ins_measure(truth.euler, truth.nu, h, self._b, phi, sd, noise, w, self._sigma, pos, att, omega, vel)
         self._pos = pos
         self._t_prev = t
-        return InsSample(t_meas=t, t_avail=t + self.latency, euler=att, omega=omega,
-                         velocity=vel, position_dr=pos)
+        return adopt(InsSample, t_meas=t, t_avail=t + self.latency, euler=att, omega=omega,
+                     velocity=vel, position_dr=pos)

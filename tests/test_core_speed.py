@@ -13,7 +13,7 @@ import pytest
 
 from autopilot.core import Actuation, Autopilot, MemoryLog, ThrusterLag, fix_counts
 from tests.conftest import ROOT
-from auv.vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, PlantState, PowerSample, ThrusterCommand
+from auv.vehicle.messages import BeaconFix, DepthSample, GnssFix, InsSample, PlantState, PowerSample, ThrusterCommand, adopt
 
 sys.path.insert(0, str(Path(__file__).parent))
 import sensor_replay  # noqa: E402
@@ -268,3 +268,14 @@ def test_messages_copy_their_arrays_read_only_and_keep_the_dataclass_api():
             [f.default for f in fields if f.default is not dataclasses.MISSING], cls
     with pytest.raises(TypeError):
         InsSample(1.0, 1.0, e, e, e)                        # position_dr missing
+    # adopt: the sensor models' maker that owns fresh arrays: the same message, its own arrays
+    # made read-only instead of copied
+    arrays = [np.array([0.1, 0.2, 0.3]) + k for k in range(4)]
+    a = adopt(InsSample, t_meas=1.0, t_avail=1.5, euler=arrays[0], omega=arrays[1],
+              velocity=arrays[2], position_dr=arrays[3])
+    made = InsSample(1.0, 1.5, *arrays)
+    for f in dataclasses.fields(InsSample):
+        assert np.array_equal(getattr(a, f.name), getattr(made, f.name)), f.name
+    assert (a.seq, a.vehicle, a.kind) == (0, 0, "ins")
+    assert a.euler is arrays[0] and not any(x.flags.writeable for x in arrays)
+    assert repr(a) == repr(InsSample(1.0, 1.5, *arrays))

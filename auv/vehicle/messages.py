@@ -17,6 +17,7 @@ instance's ``__dict__`` at once. ``__post_init__`` (called by it) makes the arra
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,23 @@ def _frozen(obj, *names: str) -> None:
         a = np.array(d[name], dtype=float)
         a.setflags(write=False)
         d[name] = a
+
+
+def adopt(cls: type, **fields):
+    """The message ``cls(**fields)`` for a maker that owns its arrays: every array field given
+    must be a float64 array of the right shape that nothing else holds; they are made read-only
+    in place instead of being copied (what ``cls`` does otherwise). Fields not given take
+    their defaults. For the sensor models' per-sample path."""
+    obj = object.__new__(cls)
+    d = obj.__dict__
+    for f in dataclasses.fields(cls):
+        if f.name not in fields:
+            d[f.name] = f.default
+    for v in fields.values():
+        if type(v) is np.ndarray:
+            v.flags.writeable = False
+    d.update(fields)
+    return obj
 
 
 @dataclass(frozen=True, init=False)
