@@ -85,6 +85,10 @@ def test_harbour_box_launches_afloat_and_ends_afloat(harbour):
     assert m["min_depth_m"] > -0.5                                  # never out of the water
     assert m["max_abs_roll_rad_after_settle"] < 0.5
     assert m["rms_pos_error_m"] < 3.0
+    # real time until the mission starts (measured 3.0 s of vehicle time), then full speed
+    ast = json.loads((out / "autopilot_stats.json").read_text())
+    assert ast["prelaunch_realtime"] and ast["first_drive_t"] < 15.0
+    assert m["sim_time_s"] > 20 * ast["prelaunch_wall_s"]
 
 
 # The harbour_box run is also the YAML-mission run with a beacon outage and a depth dropout

@@ -132,6 +132,12 @@ def test_auv_run_flies_the_mission_with_the_plugin_law(mission_run):
     assert f"({NAME}, fused observer)" in " ".join(r.stdout.split())    # the law that flew
     summ = json.loads((out / "ground" / "summary.json").read_text())
     assert summ["result"] == "complete" and summ["items_reached"] == [1, 2, 3]
+    # lockstep holds the vehicle to real time until its mission starts: the station's
+    # connect, upload, arm and start take their wall time (measured 3.0 s) on the vehicle's
+    # clock too, not that times the lockstep speed (31-66 s were seen, from one run to the next)
+    ast = json.loads((out / "autopilot_stats.json").read_text())
+    assert ast["prelaunch_realtime"] and ast["first_drive_t"] < 15.0
+    assert abs(summ["mission_start_vehicle_s"] - ast["first_drive_t"]) < 1.0
     m = json.loads((out / "metrics.json").read_text())
     assert m["stable"] and m["controller_faults"] == 0
     assert m["rms_pos_error_m"] < 4.0                               # measured 2.1 m

@@ -132,6 +132,10 @@ class AutopilotProcess:
         self.lockstep_busy = Histogram()              # s from a tick's arrival to its command sent
         self._early: list = []
         self.scheduling = "normal"                    # the realtime loop's (run: tune_thread)
+        self.prelaunch_realtime = False               # lockstep: real time until it first drives
+        self._prelaunch: tuple[float, float] | None = None   # (wall, sim time) of its first tick
+        self.prelaunch_wall_s = 0.0                   # wall time the hold took
+        self.first_drive_t: float | None = None       # sim time it first drove
 
     def _warm_up(self) -> None:
         """Throwaway ticks on a copy before READY, through every path a tick takes: every
@@ -283,6 +287,25 @@ class AutopilotProcess:
             if self.rec is not None:
                 self._watch_mavlink_mode(t)
 
+    def _hold_prelaunch(self, t: float) -> None:
+        """Until the vehicle first drives (armed in a mode that flies): no faster than real time
+        (``--prelaunch-realtime``). Sleeps until the wall time since the first tick has caught
+        up with the simulation time since it; the MAVLink side is polled after every tick."""
+        if self.bridge is None or self.bridge.driving:
+            self.first_drive_t = t
+            if self._prelaunch is not None:
+                self.prelaunch_wall_s = time.monotonic() - self._prelaunch[0]
+            log_event("autopilot", f"driving at t = {t:.2f} s: from here as fast as the processes "
+                      f"go (real time until then, {self.prelaunch_wall_s:.1f} s)")
+            return
+        now = time.monotonic()
+        if self._prelaunch is None:
+            self._prelaunch = (now, t)
+            return
+        ahead = (t - self._prelaunch[1]) - (now - self._prelaunch[0])
+        if ahead > 0:
+            time.sleep(ahead)
+
     def _poll_mavlink(self, t: float) -> None:
         from .mavlink.bridge import SensorHealth
         now = time.monotonic()
@@ -374,6 +397,8 @@ class AutopilotProcess:
                 self.safe = False
                 log_event("autopilot", "ticks back: leaving the safe state")
                 self._mode(tick.t, "auto", reason="ticks back")
+            if self.prelaunch_realtime and self.first_drive_t is None:
+                self._hold_prelaunch(tick.t)
             t_start = time.perf_counter()
             self._command(tick.t, tick.tick)           # in lockstep every tick is answered
             compute = time.perf_counter() - t_start
@@ -419,6 +444,8 @@ class AutopilotProcess:
         if self.bridge is not None:
             self.bridge.mav.close()
         out = {"loop": self.stats.summary(), "clock": self.pa.clock, "scheduling": self.scheduling,
+               "prelaunch_realtime": self.prelaunch_realtime, "prelaunch_wall_s": self.prelaunch_wall_s,
+               "first_drive_t": self.first_drive_t,
                "stalls": self.stalls.summary() if self.stalls is not None else None,
                "loop_cpu_s": self._loop_cpu[0], "loop_wall_s": self._loop_cpu[1],
                "log": {**self.log.stats(), "error": log_error},
@@ -460,6 +487,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lockstep-wait", type=float, default=0.5,
                     help="lockstep: s to wait for the samples a tick counts before stepping "
                          "without them (they were lost; default 0.5)")
+    ap.add_argument("--prelaunch-realtime", action="store_true",
+                    help="lockstep with MAVLink: until the vehicle first drives (armed in a "
+                         "mode that flies, e.g. its mission started), answer ticks no faster "
+                         "than real time, so that the time a ground station takes to connect, "
+                         "upload, arm and start is the same time on the vehicle's clock (auv "
+                         "run sets it)")
     ap.add_argument("--mavlink", action="append", default=[], metavar="URL",
                     help="a MAVLink link, repeatable: udpin:127.0.0.1:PORT (a ground station "
                          "sends to it) or udpout:127.0.0.1:PORT (sent to a ground station "
@@ -532,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot: {exc}", file=sys.stderr)
         return 2
     proc.rt_priority = max(0, min(args.rt_priority, 99))
+    proc.prelaunch_realtime = bool(args.prelaunch_realtime) and pa.clock == "lockstep"
     signal.signal(signal.SIGTERM, lambda *_: setattr(proc, "_stop", True))
     code = 0
     try:

@@ -288,8 +288,9 @@ def main(argv: list[str] | None = None) -> int:
         key = ["--mavlink-key", str(args.key)] if args.key else []
         links = [a for g in args.gcs for a in ("--mavlink", g)]
         remote = ["--allow-remote"] if args.allow_remote else []
+        hold = ["--prelaunch-realtime"] if args.clock == "lockstep" else []
         kids.start("autopilot", py + ["autopilot", *common, "--mavlink", f"udpin:127.0.0.1:{port}",
-                                      *links, *remote, "--origin", org, *key, *live],
+                                      *links, *remote, "--origin", org, *key, *live, *hold],
                    out / "autopilot.log")
         gkey = ["--key", str(args.key)] if args.key else []
         kids.start("ground", py + ["ground", "--connect", f"udpout:127.0.0.1:{port}", "--mission",
