@@ -133,8 +133,9 @@ def test_the_ekf_kernels_compiled_are_their_interpreted_code_bit_for_bit(mares):
     observer leave P symmetric."""
     from autopilot.observers import kernels
     from auv.jit import interpreted
+    from autopilot.kernel_terms import J1_rows
     predict_py = interpreted(kernels.ekf_predict, ekf_field=kernels.ekf_field,
-                             ekf_nu_terms=kernels.ekf_nu_terms)
+                             ekf_nu_terms=kernels.ekf_nu_terms, J1_rows=J1_rows)
     ins_py = interpreted(kernels.ekf_ins_update, kf_update=kernels.kf_update)
     obs = EKF(mares, EKFGains(), np.zeros(6))
     mc = obs._mc

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.kernel_terms import J1_rows
+
 # the non-zero columns of each row of F = I + A dt (12 x 12 block), ascending, -1 padded: the
 # diagonal and the entries ekf_field (rows 0-5) and ekf_nu_terms (rows 6-11: columns 3, 4, 6-11)
 # write
@@ -41,9 +43,7 @@ def ekf_field(x, tau, WB, rW, f, A):
     phi, th, psi, u, v, w, p, q, r = x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11]
     cf, sf, ct, st, cp, sp, tt = (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
                                   math.cos(psi), math.sin(psi), math.tan(th))
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st      # J1_rows
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + sp * cf * st
-    r20, r21, r22 = -st, ct * sf, cf * ct
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = J1_rows(cf, sf, ct, st, cp, sp)
     j01, j02, j21, j22 = sf * tt, cf * tt, sf / ct, cf / ct
     n0 = r00 * u + r01 * v + r02 * w
     n1 = r10 * u + r11 * v + r12 * w
