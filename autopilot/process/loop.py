@@ -512,7 +512,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="realtime: tick this long after the sensor instants (default 1 ms)")
     ap.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
                     help="realtime: run the loop (and the process's other threads) at "
-                         f"SCHED_FIFO priority N, 1..99, so other processes cannot delay its "
+                         "SCHED_FIFO priority N, 1..99, so other processes cannot delay its "
                          f"deadlines (default {RT_PRIORITY}; it needs CAP_SYS_NICE: without it "
                          "the loop runs with normal scheduling and says so in its log); 0: "
                          "normal scheduling")
