@@ -127,8 +127,8 @@ class EKF(FixBookkeeping):
     def __init__(self, model: VehicleModel, gains: EKFGains, eta0: np.ndarray,
                  nu0: np.ndarray | None = None, t0: float = 0.0) -> None:
         from . import kernels                  # here: numba costs ~0.35 s of a start without the EKF
-        self._kf_update, self._ekf_predict = kernels.kf_update, kernels.ekf_predict
-        self._ekf_ins_update = kernels.ekf_ins_update
+        self._kf_update, self._ekf_predict = kernels.update_step, kernels.predict_step
+        self._ekf_ins_update = kernels.ins_update_step
         self.model = model
         self.k = gains
         self.x = np.concatenate([eta0, np.zeros(6) if nu0 is None else nu0, np.zeros(6)]).astype(float)

@@ -11,6 +11,10 @@
 The products with the zeros these skip are exact zeros, so the sums are those over the full
 rows, bit for bit, for finite entries.
 
+The EKF calls them as ``predict_step``, ``ins_update_step`` and ``update_step``: on a cold
+numba cache each runs as its own Python code while a child process compiles it
+(``auv/jit.py``), instead of the first update waiting for the compiles (about 4 s).
+
 Written as short loops on purpose: numba's compile time grows with the number of statements
 (about 25 ms each on the 2-core machine), not with trip counts. The PCH, fused and Lyapunov
 observers' kernels are in ``predict``.
@@ -23,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from autopilot.kernel_terms import J1_rows
+from auv.jit import BackgroundKernel
 
 # the non-zero columns of each row of F = I + A dt (12 x 12 block), ascending, -1 padded: the
 # diagonal and the entries ekf_field (rows 0-5) and ekf_nu_terms (rows 6-11: columns 3, 4, 6-11)
@@ -258,3 +263,10 @@ def ekf_ins_update(x, P, euler, omega, velocity, H_cols, R_diag, innov, PHt, S, 
     for i in range(3):
         innov[6 + i] = velocity[i] - (x[6 + i] + x[15 + i])
     return kf_update(x, P, H_cols, R_diag, innov, 0.0, 3, 6, PHt, S, aug, KS)
+
+
+# what the EKF calls (auv/jit.py: interpreted on a cold cache while a child compiles)
+predict_step = BackgroundKernel(ekf_predict, __name__, ekf_field=ekf_field, ekf_nu_terms=ekf_nu_terms,
+                                J1_rows=J1_rows)
+ins_update_step = BackgroundKernel(ekf_ins_update, __name__, kf_update=kf_update)
+update_step = BackgroundKernel(kf_update, __name__)
