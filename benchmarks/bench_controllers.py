@@ -9,8 +9,10 @@ Prints figures only.
     python benchmarks/bench_controllers.py --old /path/to/old/checkout --quick
     python benchmarks/bench_controllers.py --cold     # + each law's first step in an empty numba cache
 
-Each figure is the minimum over 5 repeats of CPU time (time.process_time) per call: the
-machine is shared, the minimum is the least disturbed. The old code runs in a subprocess
+Each figure is the minimum over 5 repeats of CPU time per call of the measuring thread
+(time.thread_time, with one BLAS thread: a spinning OpenBLAS worker, as scipy leaves one after
+some calls, would count in the process's CPU time; see bench_observers.py): the machine is
+shared, the minimum is the least disturbed. The old code runs in a subprocess
 and so does the new (the two versions never share an interpreter): this file is run with
 --json and the checkout first on sys.path, old and new alternating for --rounds rounds, and
 each figure is the minimum over the rounds.
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -28,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+os.environ["OPENBLAS_NUM_THREADS"] = "1"     # for the subprocesses too (numpy is loaded here)
 DEFAULT_OLD = Path("/tmp/wt_head")
 REPEATS = 5
 
@@ -36,10 +40,10 @@ def _best(fn, n: int) -> float:
     """us per call: min over REPEATS of the CPU time of n calls of fn(k)."""
     best = math.inf
     for _ in range(REPEATS):
-        t0 = time.process_time()
+        t0 = time.thread_time()
         for k in range(n):
             fn(k)
-        best = min(best, time.process_time() - t0)
+        best = min(best, time.thread_time() - t0)
     return best / n * 1e6
 
 
