@@ -160,16 +160,15 @@ class EKF(FixBookkeeping):
         self._work_update = {m: (np.zeros((N_X, m)), np.zeros((m, m)), np.zeros((m, m + N_X + 1)),
                                  np.zeros((N_X, m))) for m in (1, 2, 9)}
 
-    def _f_and_jacobian(self, x: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """f(x[:12]) and its analytic Jacobian (12 x 12), see ``f_and_jacobian``."""
-        return f_and_jacobian(np.asarray(x, dtype=float)[:12].tolist(),
-                              np.asarray(tau, dtype=float).tolist(), self._mc)
-
     def _update(self, H: np.ndarray, R_diag: np.ndarray, innov: np.ndarray,
                 gate: bool = False, channel: str = "ins") -> bool:
-        """A Kalman update with H (a ``_selection``)."""
+        """A Kalman update with H (a ``_selection``); False when the gate refused it."""
         nis = self._kf_update(self.x, self.P, H, R_diag, innov, self.k.gate_chi2 if gate else 0.0, 3, 6,
                         *self._work_update[H.shape[0]])
+        return self._took(nis, channel)
+
+    def _took(self, nis: float, channel: str) -> bool:
+        """Count an update's NIS on its channel; False (nothing counted) for a gated one (< 0)."""
         if nis < 0.0:
             return False
         self.nis_sum[channel] += nis
@@ -191,13 +190,6 @@ class EKF(FixBookkeeping):
         """1-sigma of the state (N_X,): sqrt of the covariance diagonal."""
         return np.sqrt(np.diag(self.P))
 
-    @staticmethod
-    def _values(s: InsSample | DepthSample) -> np.ndarray:
-        """The measured vector z: INS [euler, omega, velocity] or depth [z]."""
-        if isinstance(s, InsSample):
-            return np.concatenate([s.euler, s.omega, s.velocity])
-        return np.array([s.depth], dtype=float)
-
     def _sample(self, s: InsSample | DepthSample, t: float, tau: np.ndarray) -> None:
         """Predict to s.t_meas (at most t) and apply s there, or at the filter time if late."""
         book = self._book
@@ -218,10 +210,8 @@ class EKF(FixBookkeeping):
             book.n["late_dropped"] += 1
             return
         if ins:                     # innovation z - H x (the attitude part wrapped) and update
-            nis = self._ekf_ins_update(self.x, self.P, e, w, v, self._H_ins, self._R_ins, self._innov_ins,
-                                       *self._work_update[9])
-            self.nis_sum["ins"] += nis
-            self.nis_count["ins"] += 1
+            self._took(self._ekf_ins_update(self.x, self.P, e, w, v, self._H_ins, self._R_ins,
+                                            self._innov_ins, *self._work_update[9]), "ins")
         else:
             self._update(self._H_depth, self._R_depth, np.array([s.depth - self.x[2]]), channel="depth")
         book.taken(s)
@@ -259,8 +249,7 @@ class EKF(FixBookkeeping):
                 self._fix(s)
             elif isinstance(s, (InsSample, DepthSample)):
                 self._sample(s, t, tau)
-        if t > self.t:
-            self._predict_to(t, tau)
+        self._predict_to(t, tau)
         self._hist.append(self.t, self.x[:2])
         x = self.x[:12].copy()                             # one array; eta, nu are views of it
         return Estimate(self.t, x[:6], x[6:])

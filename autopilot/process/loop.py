@@ -335,9 +335,11 @@ class AutopilotProcess:
             notes = tune_thread(self.rt_priority)      # before the writer: it inherits it
             for note in notes:
                 log_event("autopilot", note)
-            refused = [n for n in notes if n.startswith("SCHED_FIFO")]
-            self.scheduling = (f"normal ({refused[0]})" if refused else
-                               f"SCHED_FIFO {self.rt_priority}" if self.rt_priority > 0 else "normal")
+            if os.sched_getscheduler(0) == os.SCHED_FIFO:  # what the loop's thread got
+                self.scheduling = f"SCHED_FIFO {os.sched_getparam(0).sched_priority}"
+            else:
+                refused = [n for n in notes if n.startswith("SCHED_FIFO")]
+                self.scheduling = f"normal ({refused[0]})" if refused else "normal"
             self.log.start_writer()                    # chunk writes off the loop thread
             quiet_gc()                                 # after the warm-up, before the loop
         self.handshake(self.pa.ready_timeout)

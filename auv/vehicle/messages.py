@@ -18,6 +18,7 @@ instance's ``__dict__`` at once. ``__post_init__`` (called by it) makes the arra
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,12 @@ def _frozen(obj, *names: str) -> None:
         d[name] = a
 
 
+@functools.lru_cache(maxsize=None)
+def _defaults(cls: type) -> dict:
+    """The default values of a message class's fields (fields without one are always given)."""
+    return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+
+
 def adopt(cls: type, **fields):
     """The message ``cls(**fields)`` for a maker that owns its arrays: every array field given
     must be a float64 array of the right shape that nothing else holds; they are made read-only
@@ -39,9 +46,7 @@ def adopt(cls: type, **fields):
     their defaults. For the sensor models' per-sample path."""
     obj = object.__new__(cls)
     d = obj.__dict__
-    for f in dataclasses.fields(cls):
-        if f.name not in fields:
-            d[f.name] = f.default
+    d.update(_defaults(cls))
     for v in fields.values():
         if type(v) is np.ndarray:
             v.flags.writeable = False
