@@ -11,7 +11,8 @@ Clocks (see ../hil/protocol.md for the lockstep contract):
 - lockstep: publish Tick(k) carrying the samples released since Tick(k-1) (one transmission),
   wait for command(k), integrate the control period, repeat; the log rows and the truth of the
   period are written after Tick(k+1) is out, while the autopilot computes. Deterministic; as
-  fast as the two processes allow.
+  fast as the two processes allow, or at most ``--speedup X`` times real time (a tick is sent
+  no sooner than one control period / X after the one before; pacing changes no value).
 
 ``--mission FILE`` (a scripted mission, configs/missions/*.yaml): the plant applies the
 mission's plant events (beacon outage, current change, thruster failure, sensor dropout,
@@ -36,7 +37,7 @@ from auv.bus.transport import open_transport
 from auv.bus.wire import AUTOPILOT, END, PLANT, READY, SAMPLE_KINDS, START, Codec, Control, Tick
 from auv.hil.clock import DeadlineScheduler, Histogram
 from auv.hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
-                        load_for_process, log_event)
+                        load_for_process, log_event, speedup_error)
 from auv.progname import prog_name
 from auv.hil.log import ChunkedLog, NullLog
 from auv.hil.mcap_log import add_mcap_args, open_recorder
@@ -91,6 +92,8 @@ class PlantProcess:
         self.lockstep_work = Histogram()              # s from command k in to Tick(k+1) sent
         self._cmd_arrival = 0.0                       # arrival stamp of the last command taken
         self.t0: float | None = None
+        self.speedup: float | None = getattr(pa, "speedup", None)   # lockstep: at most X real time
+        self.paced_s = 0.0                            # wall s slept for it
         self.sched_stats: dict = {}
         self._stop = False
 
@@ -210,7 +213,7 @@ class PlantProcess:
             "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
             "cmd_timeouts": self.cmd_timeouts, "tx_errors": self._publish.errors,
-            "tick_resends": self.tick_resends,
+            "tick_resends": self.tick_resends, "speedup": self.speedup, "paced_s": self.paced_s,
             "lockstep_wait_ms": histogram_ms(self.lockstep_wait),
             "lockstep_work_ms": histogram_ms(self.lockstep_work),
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
@@ -275,13 +278,18 @@ class PlantProcess:
         rows: list | None = [] if self.rec is None else None
         truths: list = []
         states: list | None = [] if self.rec is not None else None
+        pace = (self.every * self.sc.dt / self.speedup) if self.speedup else None
+        next_send = 0.0
         try:
             while step < self.n_steps and not self._stop:
                 tick = self._tick(k)
+                if pace is not None:                  # (the work is counted without the wait)
+                    t_ready = time.monotonic()
+                    next_send = self._pace(next_send, pace)
                 self._publish.batch([*samples, tick])
                 t_sent = time.monotonic()
                 if k:
-                    self.lockstep_work.add(t_sent - self._cmd_arrival)
+                    self.lockstep_work.add((t_sent if pace is None else t_ready) - self._cmd_arrival)
                 if states is not None:
                     self.rec.log_samples(samples)     # as released: with Tick(k), now out
                 samples = []
@@ -321,6 +329,17 @@ class PlantProcess:
                 self.rec.log_samples(samples)
         finally:                                      # also when the plant diverged
             self._flush(rows, truths, states)
+
+    def _pace(self, due: float, period: float) -> float:
+        """``--speedup``: sleep until ``due`` (monotonic s) and return when the next tick is
+        due. A late tick is sent at once and the next one a period after it (no burst to catch
+        up), so no stretch of the run goes faster than X times real time."""
+        now = time.monotonic()
+        if now < due:
+            time.sleep(due - now)
+            self.paced_s += due - now
+            return due + period
+        return now + period
 
     def _flush(self, rows: list | None, truths: list, states: list | None = None) -> None:
         """Log what the control period held back, in step order, and empty the lists: the npz
@@ -393,6 +412,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mission", type=Path, default=None,
                     help="scripted mission YAML whose plant events (beacon outage, current change, "
                          "thruster failure, sensor dropout, battery drain) the plant applies")
+    ap.add_argument("--speedup", type=float, default=None, metavar="X",
+                    help="lockstep: at most X times real time (e.g. 1 to watch a run in a ground "
+                         "station at the vehicle's pace; default: as fast as the processes go)")
     add_mcap_args(ap)
     args = ap.parse_args(argv)
     pa = load_for_process(args, "plant",
@@ -410,6 +432,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.cmd_timeout > 0 or args.truth_every < 1:
         print("plant: --cmd-timeout must be > 0 and --truth-every >= 1", file=sys.stderr)
         return 2
+    if (msg := speedup_error(args.speedup, pa.clock)) is not None:
+        print(f"plant: --speedup {msg}", file=sys.stderr)
+        return 2
+    pa.speedup = args.speedup
     pa.cmd_timeout = max(args.cmd_timeout, 10.0) if pa.clock == "lockstep" else args.cmd_timeout
     pa.truth_every = args.truth_every
     pa.mcap = not args.no_mcap

@@ -45,9 +45,16 @@ OVER = {"reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
         "observer": {"initial_error": {"position": [0, 0, 0]}}}
 
 
+# The MAVLink stacks run lockstep at most SPEEDUP x real time: their tests ask and wait in wall
+# time (streams, acks, link loss), and a flat-out stack would burn two cores meanwhile (about
+# 30x real time here: 1.3 CPU s per wall s) for simulated time no test looks at.
+SPEEDUP = 5.0
+
+
 def start_stack(tmp: Path, duration: float, extra: list[str] = ()) -> tuple[Stack, int]:
     port = free_udp_port()
     st = Stack(tmp, {**OVER, "duration": duration}, clock="lockstep",
+               extra_plant=["--speedup", f"{SPEEDUP:g}"],
                extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin", ORIGIN_ARG,
                          *extra])
     return st, port

@@ -85,6 +85,32 @@ def test_lockstep_over_zenoh_is_bit_identical_to_the_batch_run(tmp_path):
     assert ast["lockstep_missing"] == 0          # (a stall > 0.25 s may repeat a tick: harmless)
 
 
+def test_a_paced_lockstep_run_keeps_to_its_speedup_and_is_bit_identical_to_the_batch_run(tmp_path):
+    """``--speedup 10``: the 30 s run takes at least 3 s of wall time (the plant sends no tick
+    sooner than a control period / 10 after the one before) and is the batch run bit for bit."""
+    run_stack(tmp_path, extra_plant=["--speedup", "10"])
+    pl, al, ps, ast = logs(tmp_path)
+    _, res = batch(SHORT)
+    assert np.array_equal(pl["x"], plant_states(res))
+    assert np.array_equal(al["u_cmd"], res.log["u_cmd"])
+    assert ps["speedup"] == 10.0 and ps["paced_s"] > 0
+    assert 5.0 < ps["real_time_factor"] <= 10.0 * 1.01, ps["real_time_factor"]
+
+
+@pytest.mark.parametrize("args", [["--speedup", "0"], ["--speedup", "nan"],
+                                  ["--speedup", "2", "--clock", "realtime"]])
+def test_a_speedup_that_cannot_pace_is_refused_before_anything_starts(args, capsys):
+    from auv.hil.launcher import main as hil_main
+    from auv.hil.run import main as run_main
+    assert hil_main([str(SC), *args]) == 2
+    assert "--speedup" in capsys.readouterr().out
+    assert run_main([str(ROOT / "configs" / "missions" / "harbour_box.yaml"), *args]) == 2
+    assert "--speedup" in capsys.readouterr().out
+    plant = subprocess.run([sys.executable, "-m", "plant_sim", str(SC), *args], capture_output=True,
+                           text=True, timeout=60)
+    assert plant.returncode == 2 and "--speedup" in plant.stderr
+
+
 @pytest.fixture(scope="module")
 def can_short(tmp_path_factory) -> Path:
     """The SHORT run over CAN in lockstep, once for the module: the 200/50 Hz case below and

@@ -26,12 +26,15 @@ from auv.record.reader import read_run
 from tests.conftest import ROOT
 
 SC = ROOT / "configs" / "scenarios" / "ch6_fused_1hz.yaml"
-DURATION = 900.0                  # s of sim time: ~1-2 min of lockstep here, the kill lands early
-# as auv hil runs it; metrics from 20 s (not the scenario's 100 s): the kill lands 50-130 s of
-# sim time into the run (8 s of wall at 6-16x), and the report and the batch run it is compared
-# with score spans that differ by the last second or so, which must not hold all of the window
+DURATION = 900.0                  # s of sim time: the kill lands early
+# as auv hil runs it, paced at SPEEDUP x real time: the kill lands about 60 s of sim time into
+# the run (flat out it would be 150-250 s here, whose MCAP files, batch run and report cost
+# 3x the CPU for the same property: a flush a second, whatever the speed); metrics from 20 s
+# (not the scenario's 100 s): the report and the batch run it is compared with score spans that
+# differ by the last second or so, which must not hold all of the window
 OVER = {"reference": {"t_ramp": 5.0}, "controller": {"form": "bounded"}, "t_settle": 20.0}
-KILL_AFTER_S = 8.0                # s of wall time after the autopilot's "start:"
+SPEEDUP = 10.0
+KILL_AFTER_S = 6.0                # s of wall time after the autopilot's "start:" (6 flushes)
 FLUSH_SLACK_S = 2.5               # s of wall time the killed file may miss (1 s flush + margin)
 
 
@@ -72,7 +75,7 @@ def _run_and_kill(out: Path, victim: str) -> tuple[float, subprocess.CompletedPr
     """``auv hil`` in its own session; kill -9 ``victim`` (``autopilot`` or ``plant_sim``)
     KILL_AFTER_S after the run started. Returns (wall s from start to kill, launcher result)."""
     cmd = [sys.executable, "-m", "auv.cli", "hil", str(SC), "--duration", str(DURATION),
-           "--set", json.dumps(OVER), "--out", str(out), "--no-plots"]
+           "--set", json.dumps(OVER), "--out", str(out), "--no-plots", "--speedup", f"{SPEEDUP:g}"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT,
                          start_new_session=True)
     kids: set[int] = set()

@@ -18,6 +18,7 @@ from autopilot.process.mavlink.vehicle import CAPABILITIES
 from tests.qgc_emulation import LINK_LOST, QgcEmulator
 from tests.test_autopilot_mavlink import free_udp_port
 from tests.test_hil import Stack
+from tests.test_autopilot_process_mavlink import SPEEDUP
 
 D = QgcEmulator.__init__.__globals__["D"]
 FIELD = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "field.yaml"
@@ -29,6 +30,7 @@ def field(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("qgc")
     port = free_udp_port()
     st = Stack(tmp, {"duration": 1800.0}, clock="lockstep", scenario=FIELD,
+               extra_plant=["--speedup", f"{SPEEDUP:g}"],     # (see start_stack)
                extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin", ORIGIN_ARG])
     try:
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -139,3 +140,14 @@ class GuardedSender:
         self.errors += 1
         if self.errors == 1:
             log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")
+
+
+def speedup_error(speedup: float | None, clock: str) -> str | None:
+    """Why ``--speedup`` cannot be used as given (None: it can): a number > 0, lockstep only."""
+    if speedup is None:
+        return None
+    if not (speedup > 0 and math.isfinite(speedup)):
+        return f"must be a number > 0, got {speedup:g}"
+    if clock != "lockstep":
+        return "paces the lockstep clock (a realtime run is at 1x already)"
+    return None

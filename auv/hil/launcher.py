@@ -27,7 +27,7 @@ from auv.batch.check import check_scenario
 
 from auv.record.live import LiveViewError, add_live_args, live_args
 
-from .common import CLOCKS, check_hil_scenario
+from .common import CLOCKS, check_hil_scenario, speedup_error
 
 DEFAULT_OBSERVER = {"sensors": "../sensors/default.yaml",
                     "observer": {"type": "fused", "feedback": "estimate"}}
@@ -198,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--form", choices=("bounded", "thesis", "scenario"), default="bounded",
                     help="form of the underactuated PCH law (default bounded, the saturation-aware "
                          "form; thesis: eq 5.15 as printed; scenario: what the scenario file says)")
+    ap.add_argument("--speedup", type=float, default=None, metavar="X",
+                    help="lockstep: at most X times real time (default: as fast as the processes go)")
     ap.add_argument("--no-plots", action="store_true")
     add_live_args(ap)
     args = ap.parse_args(argv)
@@ -217,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except ValueError as exc:
         con.print(f"[red]--set:[/red] {escape(str(exc))}", soft_wrap=True)
+        return 2
+    if (msg := speedup_error(args.speedup, args.clock)) is not None:
+        con.print(f"[red]--speedup:[/red] {msg}", soft_wrap=True)
         return 2
     if args.observer:
         from auv.scenario import merge
@@ -240,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
         con.print(f"[red]config error:[/red] {escape(str(exc))}", soft_wrap=True)   # one line
         return 2
     out = args.out or Path("runs") / f"{sc.name}-hil"
-    timeout = args.timeout or (sc.duration * 3 + 120 if args.clock == "realtime" else sc.duration + 300)
+    timeout = args.timeout or (sc.duration * 3 + 120 if args.clock == "realtime"
+                               else sc.duration / (args.speedup or 1.0) + 300)
     law = sc.controller.type if sc.controller is not None else "open loop"
     if law == "underactuated_pch":
         law += f" ({sc.controller.config.form} form)"
@@ -250,8 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         con.print(f"live Foxglove view on ws://{args.foxglove_host}:{args.foxglove} "
                   "(layout: configs/foxglove/auv.json)")
     t0 = time.perf_counter()
+    pace = ["--speedup", f"{args.speedup!r}"] if args.speedup is not None else []
     rcs = launch(args.scenario, out, args.transport, args.clock, over, timeout, args.rate,
-                 extra_autopilot=live, echo=con.print)
+                 extra_plant=pace, extra_autopilot=live, echo=con.print)
     wall = time.perf_counter() - t0
     if rcs.get("interrupted") or rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
         con.print(f"[red]process run failed[/red]: {rcs}; see {out}/plant.log and autopilot.log")

@@ -36,7 +36,7 @@ from auv.batch.check import check_scenario
 
 from auv.record.live import add_live_args, live_args
 
-from .common import CLOCKS, check_hil_scenario
+from .common import CLOCKS, check_hil_scenario, speedup_error
 from .launcher import DEFAULT_OBSERVER, Children, _raise_interrupt, collect, free_port
 
 if TYPE_CHECKING:
@@ -236,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
                     help='JSON object merged into the scenario, e.g. \'{"controller": {"q_pos": 4}}\'')
     ap.add_argument("--timeout", type=float, default=None, help="wall-clock bound, s")
     ap.add_argument("--key", type=Path, default=None, help="MAVLink 2 signing key file")
+    ap.add_argument("--speedup", type=float, default=None, metavar="X",
+                    help="lockstep: at most X times real time once the mission has started "
+                         "(e.g. 1 or 5 to watch it in a ground station; default: as fast as the "
+                         "processes go)")
     add_live_args(ap)
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -246,6 +250,8 @@ def main(argv: list[str] | None = None) -> int:
         if not isinstance(user, dict):
             raise ValueError("--set: expected a JSON object")
         check_endpoints(args.gcs, args.allow_remote)
+        if (msg := speedup_error(args.speedup, args.clock)) is not None:
+            raise ValueError(f"--speedup {msg}")
         live = live_args(args)                       # --foxglove: loopback only, checked here
         plan = resolve(args.target, args.spacing, args.out or Path("runs") / f"{args.target.stem}-run",
                        args.observer, args.scenario, args.form, user)
@@ -256,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("runs") / f"{args.target.stem}-run"
     out.mkdir(parents=True, exist_ok=True)
     linger = args.linger if args.linger is not None else (60.0 if args.clock == "lockstep" else 10.0)
-    wall_bound = args.timeout or (sc.duration * 1.5 + 300 if args.clock == "realtime" else sc.duration + 300)
+    wall_bound = args.timeout or (sc.duration * 1.5 + 300 if args.clock == "realtime"
+                                  else sc.duration / (args.speedup or 1.0) + 300)
     port = free_udp_port()
     origin = plan.origin
     org = f"{origin.lat},{origin.lon},{origin.alt}"
@@ -284,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
             common += ["--can-interface", "remote", "--can-channel", server.url]
         py = [sys.executable, "-m"]
         plant_extra = ["--mission", str(plan.plant_mission)] if plan.plant_mission is not None else []
+        if args.speedup is not None:
+            plant_extra += ["--speedup", f"{args.speedup!r}"]
         kids.start("plant", py + ["plant_sim", *common, *plant_extra], out / "plant.log")
         key = ["--mavlink-key", str(args.key)] if args.key else []
         links = [a for g in args.gcs for a in ("--mavlink", g)]
