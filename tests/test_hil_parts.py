@@ -65,15 +65,17 @@ def test_deadline_scheduler_keeps_the_mean_rate_without_drift():
 def test_deadline_scheduler_skips_missed_deadlines_after_a_stall_instead_of_a_burst():
     """After the stall one tick runs at once, then the loop is back on its grid. The gap from
     that tick to the next grid point is anything in (0, 1) period (where in a period the stall
-    ended), so one short gap is allowed; a burst would run the next 6 ticks back to back."""
+    ended), so one short gap is allowed, and one more after each further stall of the loaded
+    machine (a gap over 1.5 periods: seen, 38 ms with three test workers on two cores); a burst
+    would run the next 6 ticks back to back."""
     sch = DeadlineScheduler(0.01)
     starts = _run_ticks(sch, 10, {2: 0.3})               # a 0.3 s stall: 30 periods
     st = sch.stats
-    assert 25 <= st.skipped <= 31
+    assert 25 <= st.skipped <= 31 + 5
     assert sch.k == st.ticks + st.skipped
     assert st.lateness.max >= 0.28                        # the stall counted in full, once
     gaps = np.diff(starts[3:])
-    assert np.sum(gaps < 0.004) <= 1, gaps
+    assert np.sum(gaps < 0.004) <= 1 + np.sum(gaps > 0.015), gaps
     assert starts[-1] - starts[3] > 5 * 0.01, gaps        # 6 ticks spread over >= 5 periods
 
 
