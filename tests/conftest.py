@@ -168,16 +168,16 @@ def pytest_configure(config) -> None:
 
 
 def warm_kernels() -> None:
-    """Compile the kernels of a closed-loop run (the plant's, the observers', the bounded
-    law's: auv/batch/warm.py) into numba's cache before any test (about 30 s on a fresh clone,
-    1-2 s when they are there already): otherwise on a cold cache every process of the first
+    """Compile the kernels of a closed-loop run (the plant's, the observers', the laws':
+    auv/batch/warm.py, in two processes) into numba's cache before any test (about 13 s on a
+    fresh clone, 2 s when they are there already): otherwise on a cold cache every process of the first
     tests would interpret them while its own child compiles them (auv/jit.py), and
     tests/test_plant_jit.py tests that path on a cache of its own."""
     import os
     import subprocess
     import sys
-    subprocess.run([sys.executable, "-m", "auv.batch.warm"], env={**os.environ, "AUV_JIT": "wait"},
-                   check=True, timeout=600, cwd=str(ROOT))
+    subprocess.run([sys.executable, "-m", "auv.batch.warm", "--jobs", "2"],
+                   env={**os.environ, "AUV_JIT": "wait"}, check=True, timeout=600, cwd=str(ROOT))
 
 
 def pytest_collection_modifyitems(items) -> None:

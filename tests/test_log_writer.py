@@ -97,10 +97,11 @@ def test_column_array_refuses_ragged_rows_as_np_array_does():
         column_array(values, piece_rows=100)
 
 
-@pytest.mark.realtime                  # a realtime run: run alone, not beside the other worker
 def test_a_realtime_autopilot_log_is_complete_with_the_writer_thread(tmp_path):
     """Small chunks (many writes while the loop runs): every tick's row is on disk, in
-    order, and the loop itself never wrote a chunk (the stall breakdown is in the stats)."""
+    order, and the loop itself never wrote a chunk (the stall breakdown is in the stats).
+    Nothing here is a rate, so it runs beside the other tests (a stall skips deadlines, and
+    every tick that ran is still logged)."""
     from auv.hil.launcher import launch
     from tests.test_hil import SC
 

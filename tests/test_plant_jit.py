@@ -159,3 +159,19 @@ def test_kernels_on_a_cold_cache_compile_one_at_a_time(tmp_path, cold_cache):
                        cwd=str(ROOT))
     assert r.returncode == 0, r.stderr[-3000:]
     assert np.array_equal(np.load(tmp_path / "bg.npy"), np.load(tmp_path / "py.npy"))
+
+
+def test_the_warm_step_refuses_an_unknown_part_and_shares_the_parts_over_its_jobs(capsys):
+    from auv.batch import warm
+    with pytest.raises(ValueError, match="unknown part"):
+        warm.compile_kernels(parts=("plant", "sonar"))
+    with pytest.raises(SystemExit):
+        warm.main(["--jobs", "0"])
+    assert "--jobs must be >= 1" in capsys.readouterr().err
+    # the parts go longest first to the least loaded job: the plant's kernel and the EKF's
+    # beside the other observers' and the laws' (12 s against 25 s in one on a cold cache)
+    assert warm.share(warm.PARTS, 2) == [["autopilot"], ["plant", "ekf"]]
+    assert warm.share(warm.PARTS, 5) == [["autopilot"], ["plant"], ["ekf"]]
+    assert warm.share(("ekf",), 2) == [["ekf"]]
+    assert warm.main(["--jobs", "2"]) == 0                         # the cache is warm here
+    assert "kernels ready" in capsys.readouterr().out

@@ -7,7 +7,6 @@ views read unasked: home, GPS, battery, health, modes.
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")

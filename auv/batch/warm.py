@@ -7,6 +7,9 @@ session (on a cold cache, once for all its processes). Not needed elsewhere: on 
 each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
 from __future__ import annotations
 
+import argparse
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,26 +18,34 @@ import numpy as np
 VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.yaml"
 
 
-def compile_kernels(vehicle: Path = VEHICLE) -> float:
-    """Call each kernel once and wait until its compiled form is in use; the seconds it took."""
+PARTS = ("plant", "ekf", "autopilot")                  # what ``--part`` names
+COLD_S = {"plant": 7.0, "ekf": 5.0, "autopilot": 10.0}  # s to compile each on a cold cache here
+
+
+def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> float:
+    """Call each kernel of ``parts`` once and wait until its compiled form is in use; the
+    seconds it took. "plant": the plant step and the INS sample; "ekf": the EKF's prediction
+    and updates; "autopilot": the other observers' and the laws' kernels."""
     t0 = time.perf_counter()
-    from autopilot.control import pch_kernel, underactuated_kernel
-    from autopilot.control.pch import PCHController, PCHGains
-    from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
-    from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
-    from autopilot.guidance.trajectories import Reference
-    from autopilot.observers import kernels, predict
-    from autopilot.observers.ekf import EKF, EKFGains
-    from autopilot.observers.fused import FusedObserver
-    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
-    from autopilot.observers.pch import PCHObserver, PCHObserverGains
-    from auv.vehicle.messages import BeaconFix, DepthSample, InsSample
+    unknown = set(parts) - set(PARTS)
+    if unknown:
+        raise ValueError(f"unknown part(s) {sorted(unknown)}: expected {', '.join(PARTS)}")
     from auv.vehicle.model import VehicleModel, load_vehicle
+    m = VehicleModel(load_vehicle(vehicle))
+    if "plant" in parts:
+        _plant(m)
+    if "ekf" in parts:
+        _ekf(m)
+    if "autopilot" in parts:
+        _autopilot(m)
+    return time.perf_counter() - t0
+
+
+def _plant(m) -> None:
     from plant_sim.integrator import plant_kernel
     from plant_sim.plant import Plant
     from sensors.ins import Ins
     from sensors.ins_kernel import ins_measure
-    m = VehicleModel(load_vehicle(vehicle))
     plant = Plant(m, dt=0.005)
     plant.reset()
     for _ in range(5):
@@ -43,33 +54,86 @@ def compile_kernels(vehicle: Path = VEHICLE) -> float:
     ins.poll(plant.state)
     plant.step(np.zeros(plant.n_u))
     ins.poll(plant.state)
+    for k in (plant_kernel, ins_measure):
+        k.wait()
+
+
+def _ekf(m) -> None:
+    from autopilot.observers import kernels
+    from autopilot.observers.ekf import EKF, EKFGains
+    from auv.vehicle.messages import BeaconFix, DepthSample, InsSample
     z = np.zeros(6)
-    PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
-    FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
-    LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
-    ekf_samples = [InsSample(0.02, 0.02, z[:3], z[:3], z[:3], z[:3]), DepthSample(0.02, 0.02, 0.0),
-                   BeaconFix(0.02, 0.02, z[:3], 1.0)]
-    EKF(m, EKFGains(), z).update(0.02, ekf_samples, z)
+    samples = [InsSample(0.02, 0.02, z[:3], z[:3], z[:3], z[:3]), DepthSample(0.02, 0.02, 0.0),
+               BeaconFix(0.02, 0.02, z[:3], 1.0)]
+    EKF(m, EKFGains(), z).update(0.02, samples, z)
+    for k in (kernels.predict_step, kernels.ins_update_step, kernels.update_step):
+        k.wait()
+    EKF(m, EKFGains(), z).update(0.02, samples, z)       # the ones that waited compile here
+
+
+def _autopilot(m) -> None:
+    from autopilot.control import pch_kernel, underactuated_kernel
+    from autopilot.control.pch import PCHController, PCHGains
+    from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
+    from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
+    from autopilot.guidance.trajectories import Reference
+    from autopilot.observers import predict
+    from autopilot.observers.fused import FusedObserver
+    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+    from autopilot.observers.pch import PCHObserver, PCHObserverGains
+    z = np.zeros(6)
     law = BoundedUnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
-    law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     pch = PCHController(m, PCHGains(np.ones(6), np.ones(6)))
-    pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     thesis = UnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
-    thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    for k in (plant_kernel, ins_measure, predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
-              kernels.predict_step, kernels.ins_update_step, kernels.update_step,
+
+    def each_once() -> None:
+        PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
+        FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
+        LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
+        law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+        pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+        thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
+    each_once()
+    for k in (predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
               underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
         k.wait()
-    # each kernel once more: the ones that waited in the queue compile here
-    PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
-    FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
-    LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
-    EKF(m, EKFGains(), z).update(0.02, ekf_samples, z)
-    law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    return time.perf_counter() - t0
+    each_once()                     # each kernel once more: the ones that waited in the queue compile here
+
+
+def share(parts: tuple[str, ...], jobs: int) -> list[list[str]]:
+    """The parts per job: longest first (``COLD_S``), each to the job with the least so far."""
+    out: list[list[str]] = [[] for _ in range(min(jobs, len(parts)))]
+    for part in sorted(parts, key=lambda q: -COLD_S[q]):
+        min(out, key=lambda j: sum(COLD_S[q] for q in j)).append(part)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m auv.batch.warm", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--part", choices=PARTS, action="append", default=None,
+                    help="only this part's kernels (repeatable; default: all)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="compile the parts in this many processes at once (default 1; 2 on two "
+                         "cores: about 14 s instead of 25 s on a cold cache here)")
+    args = ap.parse_args(argv)
+    parts = tuple(args.part or PARTS)
+    if args.jobs < 1:
+        ap.error("--jobs must be >= 1")
+    t0 = time.perf_counter()
+    if args.jobs == 1 or len(parts) == 1:
+        compile_kernels(parts=parts)
+    else:                            # a process per job; a failure is the warm's failure
+        procs = [subprocess.Popen([sys.executable, "-m", "auv.batch.warm",
+                                   *(a for q in job for a in ("--part", q))])
+                 for job in share(parts, args.jobs)]
+        rcs = [p.wait() for p in procs]
+        if any(rcs):
+            print(f"warm: a part failed (exit codes {rcs})", file=sys.stderr)
+            return 1
+    print(f"kernels ready in {time.perf_counter() - t0:.1f} s ({', '.join(parts)})")
+    return 0
 
 
 if __name__ == "__main__":
-    print(f"kernels ready in {compile_kernels():.1f} s")
+    sys.exit(main())
