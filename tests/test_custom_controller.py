@@ -119,10 +119,11 @@ def test_auv_sim_flies_the_plugin_law_in_process(site, tmp_path):
 @pytest.fixture(scope="module")
 def mission_run(site, tmp_path_factory):
     """`auv run examples/custom_controller/mission.yaml`: plant, autopilot and ground station
-    as processes, zenoh and MAVLink on loopback, lockstep; (out, result)."""
+    as processes, zenoh and MAVLink on loopback, lockstep (paced at 60x, above what the
+    processes reach here: the flag reaches the plant and costs nothing); (out, result)."""
     out = tmp_path_factory.mktemp("custom_mission") / "run"
-    r = run(auv("run", str(MISSION), "--out", str(out), "--linger", "10", "--timeout", "240"),
-            timeout=300, site=site)
+    r = run(auv("run", str(MISSION), "--out", str(out), "--linger", "10", "--timeout", "240",
+                "--speedup", "60"), timeout=300, site=site)
     return out, r
 
 
@@ -139,6 +140,7 @@ def test_auv_run_flies_the_mission_with_the_plugin_law(mission_run):
     assert ast["prelaunch_realtime"] and ast["first_drive_t"] < 15.0
     assert abs(summ["mission_start_vehicle_s"] - ast["first_drive_t"]) < 1.0
     m = json.loads((out / "metrics.json").read_text())
+    assert m["hil"]["plant"]["speedup"] == 60.0
     assert m["stable"] and m["controller_faults"] == 0
     assert m["rms_pos_error_m"] < 4.0                               # measured 2.1 m
     assert m["saturated_fraction"] < 0.1                            # measured 0.2 %
