@@ -141,6 +141,8 @@ def test_auv_run_flies_the_mission_with_the_plugin_law(mission_run):
     assert abs(summ["mission_start_vehicle_s"] - ast["first_drive_t"]) < 1.0
     m = json.loads((out / "metrics.json").read_text())
     assert m["hil"]["plant"]["speedup"] == 60.0
+    # in lockstep the MAVLink side is polled every 5 ms of wall time, not after every tick
+    assert 0 < ast["mavlink_polls"] < 0.5 * ast["loop"]["ticks"], (ast["mavlink_polls"], ast["loop"])
     assert m["stable"] and m["controller_faults"] == 0
     assert m["rms_pos_error_m"] < 4.0                               # measured 2.1 m
     assert m["saturated_fraction"] < 0.1                            # measured 0.2 %

@@ -498,7 +498,10 @@ def test_mission_round_trip(make):
     g.wait_msg("MISSION_CURRENT", lambda m: m.mission_state == mav.MISSION_STATE_ACTIVE)
     fake.state.reached_seq = 1
     assert g.wait_msg("MISSION_ITEM_REACHED").seq == 1
-    fake.state.reached_seq = 4
+    assert g.wait_msg("MISSION_ITEM_REACHED").seq == 2              # the DO item after it
+    fake.state.reached_seq = 4      # two items reached between polls: each is reported, in order
+    assert g.wait_msg("MISSION_ITEM_REACHED").seq == 3
+    assert g.wait_msg("MISSION_ITEM_REACHED").seq == 4
     g.wait_msg("MISSION_CURRENT", lambda m: m.mission_state == mav.MISSION_STATE_COMPLETE)
     g.mav.mission_clear_all_send(1, 1, 0)
     assert g.wait_msg("MISSION_ACK").type == mav.MAV_MISSION_ACCEPTED

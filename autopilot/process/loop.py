@@ -47,6 +47,11 @@ GNSS_TIMEOUT = 3.0     # s of control time: a fix within it is a fix now (three 
 # normal scheduling, 3 ticks in 60 s overran, each when another process had the CPU at the
 # tick's wake-up; at FIFO 20, none (benchmarks/bench_hil.py --rt-only)
 RT_PRIORITY = 20
+# lockstep: the MAVLink side (links, streams, failsafes: all on the wall clock) is polled
+# after a tick once this many wall s have passed since the last poll, not after every tick
+# (a lockstep run makes 1000-2000 ticks a wall second; a poll costs about 0.1 ms, and its
+# fastest stream is 50 Hz); realtime polls after every tick
+MAV_POLL_LOCKSTEP_S = 0.005
 
 
 def fitted_sensors(sensors: SensorsSpec | None) -> frozenset[str]:
@@ -79,6 +84,8 @@ class AutopilotProcess:
         self.thrusters = self.ap.actuation.thrusters
         self.mav_errors = 0
         self.mav_poll_s = 0.0                          # s spent in the MAVLink poll (stalls)
+        self.mav_polls = 0
+        self._mav_polled = -math.inf                   # monotonic s of the last poll
         self._loop_cpu = (0.0, 0.0)                    # realtime: process CPU s, wall s of the loop
         self.stalls: StallMeter | None = None
         self.sensor_timeout = sensor_timeout
@@ -283,7 +290,9 @@ class AutopilotProcess:
         if self.live is not None:
             self.live.tick_autopilot(t, self.ap, self._last_cmd.thrust, self.safe, self.bridge)
         if self.bridge is not None:
-            self._poll_mavlink(t)
+            if self.pa.clock != "lockstep" or \
+                    time.monotonic() - self._mav_polled >= MAV_POLL_LOCKSTEP_S:
+                self._poll_mavlink(t)
             if self.rec is not None:
                 self._watch_mavlink_mode(t)
 
@@ -308,7 +317,8 @@ class AutopilotProcess:
 
     def _poll_mavlink(self, t: float) -> None:
         from .mavlink.bridge import SensorHealth
-        now = time.monotonic()
+        now = self._mav_polled = time.monotonic()
+        self.mav_polls += 1
         if now - self._loop_summary_at > 1.0:         # percentiles once a second, not per tick
             self._loop_summary, self._loop_summary_at = self.stats.summary(), now
         alive = {k: now - a < self.sensor_timeout for k, a in self._arrival.items()}
@@ -458,6 +468,7 @@ class AutopilotProcess:
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault, "mav_errors": self.mav_errors,
                "mavlink": self.bridge.mav.stats() if self.bridge is not None else None,
+               "mavlink_polls": self.mav_polls,
                "live": self.live.stats() if self.live is not None else None}
         (self.pa.out / "autopilot_stats.json").write_text(json.dumps(out, indent=2, default=float))
         if self.rec is not None:                      # /run/end, then the summary and footer

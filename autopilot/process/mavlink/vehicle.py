@@ -891,10 +891,12 @@ class MavlinkVehicle:
         s = self.state
         if s is None or s.reached_seq == self._reached:
             return
-        self._reached = s.reached_seq
+        prev, self._reached = self._reached, s.reached_seq
         if s.reached_seq >= 0:                               # and the DO_* items after it
-            last = mp.done_through(self.commands.mission, s.reached_seq)
-            for seq in range(s.reached_seq, last + 1):
+            mission = self.commands.mission
+            # every item since the last one reported (a poll may come after two were reached)
+            first = mp.done_through(mission, prev) + 1 if 0 <= prev < s.reached_seq else s.reached_seq
+            for seq in range(first, mp.done_through(mission, s.reached_seq) + 1):
                 self._send(mav.MAVLink_mission_item_reached_message(seq))
 
     # ---- parameters -------------------------------------------------------------------------
