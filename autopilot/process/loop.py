@@ -50,7 +50,8 @@ RT_PRIORITY = 20
 # lockstep: the MAVLink side (links, streams, failsafes: all on the wall clock) is polled
 # after a tick once this many wall s have passed since the last poll, not after every tick
 # (a lockstep run makes 1000-2000 ticks a wall second; a poll costs about 0.1 ms, and its
-# fastest stream is 50 Hz); realtime polls after every tick
+# fastest default stream is 10 Hz: a requested rate is served up to 200 Hz); realtime polls
+# after every tick
 MAV_POLL_LOCKSTEP_S = 0.005
 
 
