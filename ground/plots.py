@@ -41,6 +41,9 @@ import numpy as np
 from auv.vehicle.mission import MissionItem, Origin
 from ground.mavlink2 import VehicleClock, mavutil   # MAVLink 2 selected; VehicleClock re-exported
 
+# a fixed legend corner: matplotlib's "best" tests every plotted point against each candidate
+# place, about 2 s of the plots of a 1000 s run
+LEGEND_LOC = "upper right"
 SERVO_FIELDS = [f"servo{i}_raw" for i in range(1, 17)]
 
 
@@ -290,7 +293,7 @@ def figures(s: Series, items: Sequence[MissionItem], origin: Origin | None,
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True)
-    ax.legend()
+    ax.legend(loc=LEGEND_LOC)
     ax.set_title(f"{name}: track vs mission"
                  + ("" if origin is not None else " (no origin: no mission)"))
     figs["track.png"] = fig
@@ -316,7 +319,7 @@ def figures(s: Series, items: Sequence[MissionItem], origin: Origin | None,
     ax.set_ylabel("depth [m] (positive down)")
     ax.set_title(f"{name}: depth")
     ax.grid(True)
-    ax.legend()
+    ax.legend(loc=LEGEND_LOC)
     figs["depth.png"] = fig
 
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -331,7 +334,7 @@ def figures(s: Series, items: Sequence[MissionItem], origin: Origin | None,
     ax.set_ylabel("m")
     ax.set_title(f"{name}: errors")
     ax.grid(True)
-    ax.legend()
+    ax.legend(loc=LEGEND_LOC)
     figs["errors.png"] = fig
 
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -345,7 +348,7 @@ def figures(s: Series, items: Sequence[MissionItem], origin: Origin | None,
     ax.set_title(f"{name}: thrusters")
     ax.grid(True)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend()
+        ax.legend(loc=LEGEND_LOC)
     figs["thrusters.png"] = fig
     return figs
 

@@ -11,6 +11,10 @@ import numpy as np  # noqa: E402
 
 from plant_sim.simulate import SimResult  # noqa: E402
 
+# a fixed legend corner: matplotlib's "best" tests every plotted point against each candidate
+# place, about 2 s of the plots of a 1000 s run
+LEGEND_LOC = "upper right"
+
 
 def plot_run(res: SimResult, out_dir: Path, title: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -24,16 +28,16 @@ def plot_run(res: SimResult, out_dir: Path, title: str) -> list[Path]:
     ax2 = fig.add_subplot(2, 2, 2)
     for i, n in enumerate(["roll", "pitch", "yaw"]):
         ax2.plot(res.t, np.degrees(res.euler[:, i]), label=n)
-    ax2.set_ylabel("deg"), ax2.legend(), ax2.set_title("attitude"), ax2.grid(True)
+    ax2.set_ylabel("deg"), ax2.legend(loc=LEGEND_LOC), ax2.set_title("attitude"), ax2.grid(True)
     ax3 = fig.add_subplot(2, 2, 3)
     for i, n in enumerate("uvwpqr"):
         ax3.plot(res.t, res.nu[:, i], label=n)
-    ax3.set_xlabel("t [s]"), ax3.legend(ncol=3), ax3.set_title("body velocities"), ax3.grid(True)
+    ax3.set_xlabel("t [s]"), ax3.legend(ncol=3, loc=LEGEND_LOC), ax3.set_title("body velocities"), ax3.grid(True)
     ax4 = fig.add_subplot(2, 2, 4)
     forces = res.thrust if res.thrust.shape[1] else res.tau
     for i in range(forces.shape[1]):
         ax4.plot(res.t, forces[:, i], label=f"{i}")
-    ax4.set_xlabel("t [s]"), ax4.set_ylabel("N"), ax4.legend(), ax4.grid(True)
+    ax4.set_xlabel("t [s]"), ax4.set_ylabel("N"), ax4.legend(loc=LEGEND_LOC), ax4.grid(True)
     ax4.set_title("thruster forces" if res.thrust.shape[1] else "tau")
     fig.suptitle(title)
     fig.tight_layout()
@@ -80,16 +84,16 @@ def plot_estimation(res, out_dir: Path, title: str) -> Path:
             label=f"fix taken ({len(e['fix_accepted'])})")
     ax.plot(e["fix_rejected"], np.zeros_like(e["fix_rejected"]), "x", color="tab:red", ms=7,
             label=f"fix rejected ({len(e['fix_rejected'])})")
-    ax.set_ylabel("m"), ax.set_title("horizontal position error"), ax.legend(fontsize=7), ax.grid(True)
+    ax.set_ylabel("m"), ax.set_title("horizontal position error"), ax.legend(fontsize=7, loc=LEGEND_LOC), ax.grid(True)
     axs[1].plot(t, e["depth"], lw=0.8)
     axs[1].set_ylabel("m"), axs[1].set_title("depth error (estimate - truth)"), axs[1].grid(True)
     for n in ("roll", "pitch", "yaw"):
         axs[2].plot(t, np.degrees(e[n]), lw=0.8, label=n)
-    axs[2].set_ylabel("deg"), axs[2].set_title("attitude error (wrapped)"), axs[2].legend(fontsize=7)
+    axs[2].set_ylabel("deg"), axs[2].set_title("attitude error (wrapped)"), axs[2].legend(fontsize=7, loc=LEGEND_LOC)
     axs[2].grid(True)
     for n in ("u", "v", "w"):
         axs[3].plot(t, e[n], lw=0.8, label=n)
-    axs[3].set_ylabel("m/s"), axs[3].set_title("body velocity error"), axs[3].legend(fontsize=7)
+    axs[3].set_ylabel("m/s"), axs[3].set_title("body velocity error"), axs[3].legend(fontsize=7, loc=LEGEND_LOC)
     axs[3].set_xlabel("t [s]"), axs[3].grid(True)
     fig.suptitle(f"{title}: estimation error")
     fig.tight_layout()
@@ -142,14 +146,14 @@ def closed_loop_figure(res, title: str):
     ax.plot(sim.position[:, 0], sim.position[:, 1], sim.position[:, 2], lw=1.2, label="vehicle")
     ax.set_xlabel("north [m]"), ax.set_ylabel("east [m]"), ax.set_zlabel("depth [m]")
     _surface_3d(ax, np.vstack([log["ref_eta"][:, :3], sim.position]))
-    ax.legend(), ax.set_title("path")
+    ax.legend(loc=LEGEND_LOC), ax.set_title("path")
     ax = fig.add_subplot(2, 3, 2)
     ax.plot(tc, pos_err)
     ax.set_ylabel("|p - p_d| [m]"), ax.set_title("position error"), ax.grid(True)
     ax = fig.add_subplot(2, 3, 3)
     for i, n in enumerate(["roll", "pitch", "yaw"]):
         ax.plot(tc, np.degrees(att_err[:, i]), label=n)
-    ax.set_ylabel("deg"), ax.set_title("attitude error (vs law's desired)"), ax.legend(), ax.grid(True)
+    ax.set_ylabel("deg"), ax.set_title("attitude error (vs law's desired)"), ax.legend(loc=LEGEND_LOC), ax.grid(True)
     ax = fig.add_subplot(2, 3, 4)
     if sim.thrust.shape[1]:
         for i in range(sim.thrust.shape[1]):
@@ -159,7 +163,7 @@ def closed_loop_figure(res, title: str):
         for i, n in enumerate(["X", "Y", "Z", "K", "M", "N"]):
             ax.plot(sim.t, sim.tau[:, i], lw=0.8, label=n)
         ax.set_title("tau (ideal actuator)"), ax.set_ylabel("N, N m")
-    ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
+    ax.set_xlabel("t [s]"), ax.legend(fontsize=7, loc=LEGEND_LOC), ax.grid(True)
     ax = fig.add_subplot(2, 3, 5)
     ax.semilogy(tc, np.maximum(log["H_s"], 1e-12))
     ax.set_xlabel("t [s]"), ax.set_title("shaped Hamiltonian H_s"), ax.grid(True)
@@ -173,7 +177,7 @@ def closed_loop_figure(res, title: str):
             ang = np.unwrap(sim.euler[:, i]) if n == "yaw" else sim.euler[:, i]
             ax.plot(sim.t, np.degrees(ang), label=n)
         ax.set_title("attitude [deg] (yaw unwrapped)")
-    ax.set_xlabel("t [s]"), ax.legend(fontsize=7), ax.grid(True)
+    ax.set_xlabel("t [s]"), ax.legend(fontsize=7, loc=LEGEND_LOC), ax.grid(True)
     fig.suptitle(title)
     fig.tight_layout()
     return fig
