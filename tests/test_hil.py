@@ -160,7 +160,7 @@ def check_realtime_loop(loop: dict, rate: float, duration: float) -> None:
     assert loop["lateness_max_ms"] < 1e3 * MAX_STALL_S, loop
 
 
-@pytest.mark.realtime                  # rates measured: run alone, not beside the other worker
+@pytest.mark.realtime                  # rates measured: run alone, not beside the other workers
 @pytest.mark.parametrize("rate", [50.0, 200.0])
 def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
     over = {"duration": 6.0, "reference": {"t_ramp": 2.0}, "controller": {"rate": rate},

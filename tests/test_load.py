@@ -40,7 +40,7 @@ def two_busy_cores():
             p.wait(timeout=10)
 
 
-@pytest.mark.realtime                  # rates measured: run alone, not beside the other worker
+@pytest.mark.realtime                  # rates measured: run alone, not beside the other workers
 def test_realtime_loops_keep_their_rate_while_two_busy_processes_load_both_cores(tmp_path,
                                                                                 two_busy_cores):
     over = {"duration": DURATION, "reference": {"t_ramp": 2.0}, "controller": {"rate": RATE}}
