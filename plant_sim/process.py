@@ -58,6 +58,9 @@ def load_mission_events(path: Path) -> EventSchedule:
     return EventSchedule(load_mission(path).events_for("plant"))
 
 
+MAX_PACED_GAP_S = 0.25          # --speedup: the longest wall gap allowed between two ticks
+
+
 class PlantProcess:
     def __init__(self, pa: ProcessArgs, events: EventSchedule | None = None) -> None:
         self.pa = pa
@@ -92,7 +95,7 @@ class PlantProcess:
         self.lockstep_work = Histogram()              # s from command k in to Tick(k+1) sent
         self._cmd_arrival = 0.0                       # arrival stamp of the last command taken
         self.t0: float | None = None
-        self.speedup: float | None = getattr(pa, "speedup", None)   # lockstep: at most X real time
+        self.speedup = pa.speedup                     # lockstep: at most X times real time
         self.paced_s = 0.0                            # wall s slept for it
         self.sched_stats: dict = {}
         self._stop = False
@@ -434,6 +437,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if (msg := speedup_error(args.speedup, pa.clock)) is not None:
         print(f"plant: --speedup {msg}", file=sys.stderr)
+        return 2
+    gap = 1.0 / pa.scenario.control_rate / args.speedup if args.speedup is not None else 0.0
+    if gap > MAX_PACED_GAP_S:
+        print(f"plant: --speedup {args.speedup:g} would send a tick every {gap:.2g} s, more than "
+              f"{MAX_PACED_GAP_S:g} s apart (the autopilot takes a 1 s silence for sensor loss)",
+              file=sys.stderr)
         return 2
     pa.speedup = args.speedup
     pa.cmd_timeout = max(args.cmd_timeout, 10.0) if pa.clock == "lockstep" else args.cmd_timeout

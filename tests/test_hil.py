@@ -111,6 +111,14 @@ def test_a_speedup_that_cannot_pace_is_refused_before_anything_starts(args, caps
     assert plant.returncode == 2 and "--speedup" in plant.stderr
 
 
+def test_a_speedup_so_slow_that_the_ticks_would_look_like_sensor_loss_is_refused():
+    """0.05x at 50 Hz: a tick every 0.4 s of wall time, more than the plant allows (0.25 s),
+    since the autopilot takes 1 s without samples for a sensor loss."""
+    plant = subprocess.run([sys.executable, "-m", "plant_sim", str(SC), "--speedup", "0.05"],
+                           capture_output=True, text=True, timeout=60)
+    assert plant.returncode == 2 and "a tick every 0.4 s" in plant.stderr, plant.stderr
+
+
 @pytest.fixture(scope="module")
 def can_short(tmp_path_factory) -> Path:
     """The SHORT run over CAN in lockstep, once for the module: the 200/50 Hz case below and

@@ -28,6 +28,7 @@ class ProcessArgs:
     chunk_rows: int
     cmd_timeout: float = 0.5
     truth_every: int = 20
+    speedup: float | None = None      # lockstep: at most this many times real time (plant)
 
 
 def add_process_args(ap: argparse.ArgumentParser, listen_default: bool) -> None:
