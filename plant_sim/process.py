@@ -35,7 +35,7 @@ import numpy as np
 from auv.bus.inbox import Inbox
 from auv.bus.transport import open_transport
 from auv.bus.wire import AUTOPILOT, END, PLANT, READY, SAMPLE_KINDS, START, Codec, Control, Tick
-from auv.hil.clock import DeadlineScheduler, Histogram
+from auv.hil.clock import DeadlineScheduler, Histogram, Pacer
 from auv.hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
                         load_for_process, log_event, speedup_error)
 from auv.progname import prog_name
@@ -96,7 +96,7 @@ class PlantProcess:
         self._cmd_arrival = 0.0                       # arrival stamp of the last command taken
         self.t0: float | None = None
         self.speedup = pa.speedup                     # lockstep: at most X times real time
-        self.paced_s = 0.0                            # wall s slept for it
+        self._pacer = Pacer(pa.speedup) if pa.speedup else None
         self.sched_stats: dict = {}
         self._stop = False
 
@@ -216,7 +216,8 @@ class PlantProcess:
             "real_time_factor": self.plant.t / max(wall, 1e-9), "diverged": getattr(self, "diverged", None),
             "commands": self.commands, "stale_commands": self.stale_commands,
             "cmd_timeouts": self.cmd_timeouts, "tx_errors": self._publish.errors,
-            "tick_resends": self.tick_resends, "speedup": self.speedup, "paced_s": self.paced_s,
+            "tick_resends": self.tick_resends, "speedup": self.speedup,
+            "paced_s": self._pacer.waited_s if self._pacer is not None else 0.0,
             "lockstep_wait_ms": histogram_ms(self.lockstep_wait),
             "lockstep_work_ms": histogram_ms(self.lockstep_work),
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
@@ -281,18 +282,17 @@ class PlantProcess:
         rows: list | None = [] if self.rec is None else None
         truths: list = []
         states: list | None = [] if self.rec is not None else None
-        pace = (self.every * self.sc.dt / self.speedup) if self.speedup else None
-        next_send = 0.0
+        pacer = self._pacer
         try:
             while step < self.n_steps and not self._stop:
                 tick = self._tick(k)
-                if pace is not None:                  # (the work is counted without the wait)
+                if pacer is not None:                 # (the work is counted without the wait)
                     t_ready = time.monotonic()
-                    next_send = self._pace(next_send, pace)
+                    pacer.wait(tick.t)
                 self._publish.batch([*samples, tick])
                 t_sent = time.monotonic()
                 if k:
-                    self.lockstep_work.add((t_sent if pace is None else t_ready) - self._cmd_arrival)
+                    self.lockstep_work.add((t_sent if pacer is None else t_ready) - self._cmd_arrival)
                 if states is not None:
                     self.rec.log_samples(samples)     # as released: with Tick(k), now out
                 samples = []
@@ -332,17 +332,6 @@ class PlantProcess:
                 self.rec.log_samples(samples)
         finally:                                      # also when the plant diverged
             self._flush(rows, truths, states)
-
-    def _pace(self, due: float, period: float) -> float:
-        """``--speedup``: sleep until ``due`` (monotonic s) and return when the next tick is
-        due. A late tick is sent at once and the next one a period after it (no burst to catch
-        up), so no stretch of the run goes faster than X times real time."""
-        now = time.monotonic()
-        if now < due:
-            time.sleep(due - now)
-            self.paced_s += due - now
-            return due + period
-        return now + period
 
     def _flush(self, rows: list | None, truths: list, states: list | None = None) -> None:
         """Log what the control period held back, in step order, and empty the lists: the npz

@@ -27,7 +27,7 @@ from pathlib import Path
 from auv.bus.inbox import Inbox
 from auv.bus.transport import open_transport
 from auv.bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control
-from auv.hil.clock import DeadlineScheduler, Histogram, LoopStats, quiet_gc, tune_thread
+from auv.hil.clock import DeadlineScheduler, Histogram, LoopStats, Pacer, quiet_gc, tune_thread
 from auv.hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
                         load_for_process, log_event)
 from auv.progname import prog_name
@@ -87,6 +87,7 @@ class AutopilotProcess:
         self.mav_poll_s = 0.0                          # s spent in the MAVLink poll (stalls)
         self.mav_polls = 0
         self._mav_polled = -math.inf                   # monotonic s of the last poll
+        self._mav_poll_every = MAV_POLL_LOCKSTEP_S if pa.clock == "lockstep" else 0.0
         self._loop_cpu = (0.0, 0.0)                    # realtime: process CPU s, wall s of the loop
         self.stalls: StallMeter | None = None
         self.sensor_timeout = sensor_timeout
@@ -141,7 +142,7 @@ class AutopilotProcess:
         self._early: list = []
         self.scheduling = "normal"                    # the realtime loop's (run: tune_thread)
         self.prelaunch_realtime = False               # lockstep: real time until it first drives
-        self._prelaunch: tuple[float, float] | None = None   # (wall, sim time) of its first tick
+        self._prelaunch = Pacer(1.0)                  # the hold: real time from its first tick
         self.prelaunch_wall_s = 0.0                   # wall time the hold took
         self.first_drive_t: float | None = None       # sim time it first drove
 
@@ -291,8 +292,7 @@ class AutopilotProcess:
         if self.live is not None:
             self.live.tick_autopilot(t, self.ap, self._last_cmd.thrust, self.safe, self.bridge)
         if self.bridge is not None:
-            if self.pa.clock != "lockstep" or \
-                    time.monotonic() - self._mav_polled >= MAV_POLL_LOCKSTEP_S:
+            if time.monotonic() - self._mav_polled >= self._mav_poll_every:
                 self._poll_mavlink(t)
             if self.rec is not None:
                 self._watch_mavlink_mode(t)
@@ -303,18 +303,12 @@ class AutopilotProcess:
         up with the simulation time since it; the MAVLink side is polled after every tick."""
         if self.bridge is None or self.bridge.driving:
             self.first_drive_t = t
-            if self._prelaunch is not None:
-                self.prelaunch_wall_s = time.monotonic() - self._prelaunch[0]
+            if self._prelaunch.started is not None:
+                self.prelaunch_wall_s = time.monotonic() - self._prelaunch.started
             log_event("autopilot", f"driving at t = {t:.2f} s: from here as fast as the processes "
                       f"go (real time until then, {self.prelaunch_wall_s:.1f} s)")
             return
-        now = time.monotonic()
-        if self._prelaunch is None:
-            self._prelaunch = (now, t)
-            return
-        ahead = (t - self._prelaunch[1]) - (now - self._prelaunch[0])
-        if ahead > 0:
-            time.sleep(ahead)
+        self._prelaunch.wait(t)
 
     def _poll_mavlink(self, t: float) -> None:
         from .mavlink.bridge import SensorHealth

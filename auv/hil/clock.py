@@ -18,6 +18,9 @@ overrun, one large lateness sample and ``skipped`` missed deadlines, and
 
 ``LoopStats``: achieved rate, lateness and compute-time percentiles over the whole run in
 bounded memory (a fixed histogram of 10 µs bins up to 1 s), and overrun counts.
+
+``Pacer``: a lockstep loop kept to at most a given multiple of real time (the plant's
+``--speedup``, the autopilot's real time before launch).
 """
 from __future__ import annotations
 
@@ -141,6 +144,33 @@ class DeadlineScheduler:
 
 
 SWITCH_INTERVAL = 1e-4    # s: how long a thread waits for the GIL before it asks for it
+
+
+class Pacer:
+    """At most ``speed`` times real time, for a loop stamped with simulation time: ``wait(t)``
+    sleeps until the wall time since the origin has caught up with (t - t_origin) / speed. The
+    first call sets the origin; a call that is late already returns at once and moves the
+    origin to it, so the loop never bursts to catch up (no stretch goes faster than ``speed``)."""
+
+    def __init__(self, speed: float = 1.0) -> None:
+        if not speed > 0:
+            raise ValueError(f"pacing speed must be > 0, got {speed}")
+        self.speed = float(speed)
+        self.started: float | None = None      # monotonic s of the first call
+        self.waited_s = 0.0                    # wall s slept
+        self._origin: tuple[float, float] | None = None     # (monotonic s, simulation s)
+
+    def wait(self, t: float) -> None:
+        now = time.monotonic()
+        if self._origin is None:
+            self.started, self._origin = now, (now, t)
+            return
+        due = self._origin[0] + (t - self._origin[1]) / self.speed
+        if now < due:
+            time.sleep(due - now)
+            self.waited_s += due - now
+        else:
+            self._origin = (now, t)
 
 
 def tune_thread(priority: int = 0) -> list[str]:
