@@ -17,6 +17,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RECORDER = ROOT / "tests" / "plant_record.py"
 N_STEPS = 600                 # the surface case reaches the surface band (z < d / 2) by then
+# s between the interpreted calls while a child compiles: flat out they took a core for as long
+# as the compile, for nothing the test asserts (the calls go on, and the rows are compared)
+PACE_S = "0.05"
 
 
 def _record(tmp: Path, mode: str) -> dict[str, np.ndarray]:
@@ -52,6 +55,7 @@ p.reset(position=(0.0, 0.0, 0.4))
 rng = np.random.default_rng(1)
 X, child_busy, k = [], [], 0
 n_after = int(sys.argv[2])
+pace = float(sys.argv[4]) if len(sys.argv) > 4 else 0.0
 while True:
     u = rng.normal(0.0, 20.0, 4)
     Y = p.advance(u, 4)
@@ -65,6 +69,8 @@ while True:
             break
     elif k > 200000:
         break
+    elif pace:
+        time.sleep(pace)           # the other test workers have the cores while the child compiles
 np.save(sys.argv[3], np.concatenate(X))
 print(json.dumps({"calls": k, "switched": plant_kernel.fast is not None,
                   "child_busy_at_second_step": child_busy[1],
@@ -86,7 +92,7 @@ def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path
     compiled kernel from the start; the cache is written; the child is gone at exit."""
     import psutil
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cold_cache)}
-    r = subprocess.run([sys.executable, "-c", COLD, str(ROOT), "50", str(tmp_path / "bg.npy")],
+    r = subprocess.run([sys.executable, "-c", COLD, str(ROOT), "50", str(tmp_path / "bg.npy"), PACE_S],
                        env={**env, "AUV_JIT": "background"}, capture_output=True, text=True,
                        timeout=600, cwd=str(ROOT))
     assert r.returncode == 0, r.stderr[-3000:]
@@ -104,6 +110,12 @@ def test_a_cold_start_steps_at_once_and_switches_to_the_compiled_kernel(tmp_path
     warm = json.loads(r.stdout.strip().splitlines()[-1])
     assert warm["calls"] == bg["calls"] and warm["child_pid"] is None
     assert np.array_equal(np.load(tmp_path / "bg.npy"), np.load(tmp_path / "warm.npy"))
+    # the warm step on this cache (the plant kernel in it now) compiles the INS sample's too
+    assert not any(cold_cache.rglob("ins_kernel*.nbi"))
+    r = subprocess.run([sys.executable, "-m", "auv.batch.warm", "--part", "plant"], env=env,
+                       capture_output=True, text=True, timeout=600, cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert any(cold_cache.rglob("ins_kernel*.nbi")) and any(cold_cache.rglob("ins_kernel*.nbc"))
 
 
 def test_a_bad_mode_is_a_clear_error(monkeypatch):
@@ -137,6 +149,8 @@ while (k < n if n else any(kn.fast is None for kn in kernels)) and time.monotoni
         e = o.update(t, s, tau)
         rows.append(np.r_[e.eta, e.nu])
     most_children = max(most_children, sum(kn._child is not None and kn._child.poll() is None for kn in kernels))
+    if not n:
+        time.sleep(float(sys.argv[4]))   # the other test workers have the cores while the children compile
 np.save(sys.argv[3], np.array(rows))
 print(json.dumps({"ticks": k, "switched": [kn.fast is not None for kn in kernels],
                   "started": [kn._child is not None for kn in kernels], "most_children": most_children}))
@@ -148,7 +162,7 @@ def test_kernels_on_a_cold_cache_compile_one_at_a_time(tmp_path, cold_cache):
     observers' predictions): one compile child at a time, both switch to their compiled
     kernel, and the estimates across both switches are those of the interpreted kernels."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cold_cache)}
-    r = subprocess.run([sys.executable, "-c", QUEUE, str(ROOT), "0", str(tmp_path / "bg.npy")],
+    r = subprocess.run([sys.executable, "-c", QUEUE, str(ROOT), "0", str(tmp_path / "bg.npy"), PACE_S],
                        env={**env, "AUV_JIT": "background"}, capture_output=True, text=True,
                        timeout=600, cwd=str(ROOT))
     assert r.returncode == 0, r.stderr[-3000:]

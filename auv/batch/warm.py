@@ -32,33 +32,50 @@ def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> 
         raise ValueError(f"unknown part(s) {sorted(unknown)}: expected {', '.join(PARTS)}")
     from auv.vehicle.model import VehicleModel, load_vehicle
     m = VehicleModel(load_vehicle(vehicle))
-    if "plant" in parts:
-        _plant(m)
-    if "ekf" in parts:
-        _ekf(m)
-    if "autopilot" in parts:
-        _autopilot(m)
+    warm = {"plant": _plant, "ekf": _ekf, "autopilot": _autopilot}
+    for part in parts:
+        missed = [k.disp.py_func.__name__ for k in warm[part](m) if not compiled(k)]
+        if missed:
+            raise RuntimeError(f"warm: {part}: {', '.join(missed)} not compiled (the warm-up "
+                               f"did not call it again after its wait)")
     return time.perf_counter() - t0
 
 
-def _plant(m) -> None:
+def compiled(kernel) -> bool:
+    """The kernel runs its compiled form: compiled or loaded from the cache in this process
+    (under NUMBA_DISABLE_JIT or AUV_JIT=python there is nothing to compile)."""
+    from auv.jit import mode
+    if mode() == "python":
+        return True
+    if kernel.fast is None:
+        return False
+    sigs = getattr(kernel.disp, "signatures", None)
+    return sigs is None or len(sigs) > 0
+
+
+def _plant(m) -> list:
     from plant_sim.integrator import plant_kernel
     from plant_sim.plant import Plant
     from sensors.ins import Ins
     from sensors.ins_kernel import ins_measure
     plant = Plant(m, dt=0.005)
     plant.reset()
-    for _ in range(5):
-        plant.step(np.zeros(plant.n_u))
     ins = Ins(np.random.default_rng(0))
-    ins.poll(plant.state)
-    plant.step(np.zeros(plant.n_u))
-    ins.poll(plant.state)
-    for k in (plant_kernel, ins_measure):
+
+    def an_ins_period() -> None:                 # plant steps up to the next INS sample, sampled
+        while plant.state.t + 1e-9 < ins.next_meas:
+            plant.step(np.zeros(plant.n_u))
+        ins.poll(plant.state)
+    an_ins_period()
+    an_ins_period()                              # each kernel's second call: its child may start
+    kernels = [plant_kernel, ins_measure]
+    for k in kernels:
         k.wait()
+    an_ins_period()                              # the ones that waited in the queue compile here
+    return kernels
 
 
-def _ekf(m) -> None:
+def _ekf(m) -> list:
     from autopilot.observers import kernels
     from autopilot.observers.ekf import EKF, EKFGains
     from auv.vehicle.messages import BeaconFix, DepthSample, InsSample
@@ -66,12 +83,14 @@ def _ekf(m) -> None:
     samples = [InsSample(0.02, 0.02, z[:3], z[:3], z[:3], z[:3]), DepthSample(0.02, 0.02, 0.0),
                BeaconFix(0.02, 0.02, z[:3], 1.0)]
     EKF(m, EKFGains(), z).update(0.02, samples, z)
-    for k in (kernels.predict_step, kernels.ins_update_step, kernels.update_step):
+    ks = [kernels.predict_step, kernels.ins_update_step, kernels.update_step]
+    for k in ks:
         k.wait()
     EKF(m, EKFGains(), z).update(0.02, samples, z)       # the ones that waited compile here
+    return ks
 
 
-def _autopilot(m) -> None:
+def _autopilot(m) -> list:
     from autopilot.control import pch_kernel, underactuated_kernel
     from autopilot.control.pch import PCHController, PCHGains
     from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
@@ -94,10 +113,12 @@ def _autopilot(m) -> None:
         pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     each_once()
-    for k in (predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
-              underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step):
+    ks = [predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
+          underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step]
+    for k in ks:
         k.wait()
     each_once()                     # each kernel once more: the ones that waited in the queue compile here
+    return ks
 
 
 def share(parts: tuple[str, ...], jobs: int) -> list[list[str]]:
