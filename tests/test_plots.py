@@ -74,3 +74,44 @@ def test_estimation_series_of_a_run_matches_the_metrics_and_the_fix_counters(fus
     # one fix per tick at most at 1 Hz: every fix taken / rejected is marked once
     assert len(e["fix_accepted"]) == res.counters["accepted_fixes"] > 50
     assert len(e["fix_rejected"]) == res.counters["rejected_fixes"]
+
+
+# ---------------------------------------------------------------- long series, thinned to draw
+
+def _render(t, y, ylim):
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 3), dpi=85)         # about 400 px of axes, as a panel
+    ax.plot(t, y, lw=0.8)
+    ax.set_xlim(t[0], t[-1]), ax.set_ylim(*ylim)
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+    plt.close(fig)
+    return img
+
+
+def test_a_long_series_is_thinned_to_its_extremes_and_draws_the_same_line():
+    """200 000 samples (a random walk with 20 spikes) drawn whole and from ``envelope``'s
+    4 002: the first and last samples, every spike and the extremes of each run (the last
+    runs too) are kept, and the two pictures differ in under 5 % of their pixels (the
+    anti-aliasing of overlapping segments), most of those by a shade."""
+    from auv.batch.plots import BINS, envelope
+    rng = np.random.default_rng(0)
+    t = np.arange(200_000) * 0.005
+    spikes = np.zeros(t.size, bool)
+    spikes[3:: 10_007] = True                                 # one in a run at most
+    y = np.cumsum(rng.normal(size=t.size)) * 0.05 + 5 * np.sin(t / 30) + 20 * spikes
+    y[1000:1010] = np.nan                                     # a gap stays a gap
+    te, ye = envelope(t, y)
+    assert len(te) <= 2 * BINS + 2 + 10 and np.all(np.diff(te) > 0)
+    assert te[0] == t[0] and te[-1] == t[-1] and np.isnan(ye).sum() == 10
+    assert set(np.flatnonzero(spikes)) <= set(np.searchsorted(t, te))
+    assert np.nanmax(ye) == np.nanmax(y) and np.nanmin(ye) == np.nanmin(y)
+    last = t > 0.95 * t[-1]                                   # the end is thinned like the rest
+    assert np.nanmax(ye[te > 0.95 * t[-1]]) == np.nanmax(y[last])
+    assert np.nanmin(ye[te > 0.95 * t[-1]]) == np.nanmin(y[last])
+    assert abs(np.sum(te > 0.95 * t[-1]) / len(te) - 0.05) < 0.01
+    lim = (np.nanmin(y) - 1, np.nanmax(y) + 1)
+    d = np.abs(_render(t, y, lim) - _render(te, ye, lim)).max(axis=2)
+    assert (d > 0).mean() < 0.05 and (d > 64).mean() < 0.01
+    short = np.arange(100.0)
+    assert envelope(short, short)[0] is short                 # a short series whole

@@ -6,13 +6,13 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from auv.vehicle.config import ConfigError
 
 from auv.batch.check import load_checked
+from auv.batch.files import save_histories
 
 
 def parse_set(text: str, name: str = "--set") -> dict:
@@ -74,11 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("runs") / sc.name
     out.mkdir(parents=True, exist_ok=True)
     (out / ("metrics.json" if closed else "summary.json")).write_text(json.dumps(summ, indent=2))
-    np.savez_compressed(out / "history.npz", t=res.t, position=res.position, euler=res.euler,
-                        quaternion=res.quaternion, nu=res.nu, thrust=res.thrust, tau=res.tau,
-                        u=res.u, b=res.b)
+    save_histories(out, res, cl.log if closed else None)
     if closed:
-        np.savez_compressed(out / "control_log.npz", **cl.log)
         if cl.faults:
             con.print(f"[yellow]controller faults: {cl.faults} (last: {cl.last_fault})[/yellow]")
     if not args.no_plots:

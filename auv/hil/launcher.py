@@ -19,7 +19,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
 from auv.vehicle.config import ConfigError
 
@@ -148,6 +147,7 @@ def _raise_interrupt(signum, frame):
 def collect(sc, out: Path) -> dict:
     """metrics.json, histories and plots from the processes' logs (as ``auv sim`` writes)."""
     from auv.batch.closed_loop import ClosedLoopResult
+    from auv.batch.files import save_histories
     from auv.batch.metrics import closed_loop_metrics
     from auv.batch.run import build_plant
     from plant_sim.simulate import result_from_history
@@ -171,10 +171,7 @@ def collect(sc, out: Path) -> dict:
     m = closed_loop_metrics(sc, res)
     m["hil"] = {"plant": ps, "autopilot": ast}
     (out / "metrics.json").write_text(json.dumps(m, indent=2, default=float))
-    np.savez_compressed(out / "history.npz", t=sim.t, position=sim.position, euler=sim.euler,
-                        quaternion=sim.quaternion, nu=sim.nu, thrust=sim.thrust, tau=sim.tau,
-                        u=sim.u, b=sim.b)
-    np.savez_compressed(out / "control_log.npz", **log)
+    save_histories(out, sim, log)
     return {"metrics": m, "result": res}
 
 
