@@ -47,14 +47,20 @@ OVER = {"reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
 
 # The MAVLink stacks run lockstep at most SPEEDUP x real time: their tests ask and wait in wall
 # time (streams, acks, link loss), and a flat-out stack would burn two cores meanwhile (about
-# 30x real time here: 1.3 CPU s per wall s) for simulated time no test looks at.
+# 30x real time here: 1.3 CPU s per wall s) for simulated time no test looks at. This file's
+# and test_signing.py's tests wait on the wall clock alone: at 2x they took the same wall time
+# as at 5x for 34 CPU s instead of 74 (serial, /usr/bin/time). A stack whose tests also wait
+# for the vehicle to fly (a mission, a linger, a second station's stream counts) keeps SPEEDUP:
+# at 2x those took 20 % more wall time for 7 % less CPU.
 SPEEDUP = 5.0
+WALL_CLOCK_SPEEDUP = 2.0
 
 
-def start_stack(tmp: Path, duration: float, extra: list[str] = ()) -> tuple[Stack, int]:
+def start_stack(tmp: Path, duration: float, extra: list[str] = (),
+                speedup: float = SPEEDUP) -> tuple[Stack, int]:
     port = free_udp_port()
     st = Stack(tmp, {**OVER, "duration": duration}, clock="lockstep",
-               extra_plant=["--speedup", f"{SPEEDUP:g}"],
+               extra_plant=["--speedup", f"{speedup:g}"],
                extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin", ORIGIN_ARG,
                          *extra])
     return st, port
@@ -94,7 +100,7 @@ def download_items(port: int) -> list:
 def sub(tmp_path_factory):
     """The shared stack; the first ARM is sent before the first tick (t = 0 in the vehicle's
     state), so the pre-arm refusal is deterministic and recorded here for test 3."""
-    st, port = start_stack(tmp_path_factory.mktemp("sub"), 1800.0)
+    st, port = start_stack(tmp_path_factory.mktemp("sub"), 1800.0, speedup=WALL_CLOCK_SPEEDUP)
     g = None
     try:
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
@@ -351,7 +357,8 @@ def test_random_bytes_and_malformed_mavlink_do_not_stop_the_vehicle(sub, g):
 @pytest.fixture
 def signed_stack(tmp_path):
     key = write_signing_key(tmp_path / "mavlink.key")
-    st, port = start_stack(tmp_path, 600.0, ["--mavlink-key", str(tmp_path / "mavlink.key")])
+    st, port = start_stack(tmp_path, 600.0, ["--mavlink-key", str(tmp_path / "mavlink.key")],
+                           speedup=WALL_CLOCK_SPEEDUP)
     try:
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
         yield st, port, key

@@ -32,7 +32,8 @@ from autopilot.process.mavlink.signing import (NEW_STREAM_WINDOW, TICKS_PER_S, G
 from autopilot.process.mavlink.vehicle import UNSIGNED_OK, write_signing_key
 from tests.test_autopilot_mavlink import free_udp_port
 from tests.test_autopilot_process_mavlink import (ARM, BY_NAME, CUSTOM, REL, SET_MODE, WP,
-                                                  alive, arm_when_ready, armed, start_stack)
+                                                  WALL_CLOCK_SPEEDUP, alive, arm_when_ready, armed,
+                                                  start_stack)
 from tests.test_mavlink_vehicle import Gcs
 
 KEY = bytes(range(1, 33))
@@ -151,7 +152,8 @@ def signed(tmp_path_factory):
     key = (tmp / "mavlink.key").read_bytes()
     out_port = free_udp_port()
     st, port = start_stack(tmp, 1800.0, ["--mavlink-key", str(tmp / "mavlink.key"),
-                                         "--mavlink", f"udpout:127.0.0.1:{out_port}"])
+                                         "--mavlink", f"udpout:127.0.0.1:{out_port}"],
+                           speedup=WALL_CLOCK_SPEEDUP)
     try:
         assert st.wait_log("autopilot", "MAVLink on udp", 90.0), st.log("autopilot")
         yield SimpleNamespace(st=st, port=port, out_port=out_port, key=key)
