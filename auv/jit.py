@@ -45,6 +45,45 @@ MODES = ("background", "wait", "python")
 _WAIT_AT_EXIT_S = 300.0
 
 
+def preload_blas_probe() -> bool:
+    """Make numba's BLAS probe cheap; True if it was done here.
+
+    numba sets up its CPU target at the first kernel load, cached or compiled, and there
+    probes for BLAS with ``import scipy.linalg.cython_blas``: that runs scipy.linalg's package
+    init, 0.27-0.38 s of CPU of every process start here (all of scipy.linalg, which no kernel
+    of ours calls). Loaded here is just that extension module, under its own name, so the probe
+    finds it and numba's BLAS support is what it was; a later ``import scipy.linalg`` runs the
+    package init as usual and takes the same module (``tests/test_plant_jit.py``). Nothing is
+    done when scipy.linalg is in already, or when the module is not where a scipy wheel has it."""
+    name = "scipy.linalg.cython_blas"
+    if "scipy.linalg" in sys.modules or name in sys.modules:
+        return False
+    import importlib.machinery
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    folder = Path(next(iter(spec.submodule_search_locations))) / "linalg"
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        if (folder / f"cython_blas{suffix}").is_file():
+            break
+    else:
+        return False
+    ext = importlib.util.spec_from_file_location(name, folder / f"cython_blas{suffix}")
+    module = importlib.util.module_from_spec(ext)
+    sys.modules[name] = module
+    try:
+        ext.loader.exec_module(module)
+    except Exception:                     # e.g. a build whose module needs its package: the usual way
+        del sys.modules[name]
+        return False
+    return True
+
+
+preload_blas_probe()
+
+
 def mode() -> str:
     m = os.environ.get("AUV_JIT", "background")
     if m not in MODES:

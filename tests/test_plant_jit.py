@@ -189,3 +189,36 @@ def test_the_warm_step_refuses_an_unknown_part_and_shares_the_parts_over_its_job
     assert warm.share(("ekf",), 2) == [["ekf"]]
     assert warm.main(["--jobs", "2"]) == 0                         # the cache is warm here
     assert "kernels ready" in capsys.readouterr().out
+
+
+PROBE = r"""
+import json, sys, time
+import numpy as np
+t0 = time.process_time()
+from plant_sim import Plant
+from auv.vehicle.model import VehicleModel, load_vehicle
+p = Plant(VehicleModel(load_vehicle(sys.argv[1] + "/configs/vehicles/mares.yaml")))
+p.reset()
+p.step(np.zeros(p.n_u))                        # the first kernel load: numba's target set up
+from numba.np import arraymath
+first = {"scipy_linalg_in": "scipy.linalg" in sys.modules, "have_blas": arraymath._HAVE_BLAS,
+         "cpu_s": time.process_time() - t0}
+from scipy.linalg import expm                   # a later import of the package as usual
+import scipy.linalg.cython_blas as cb
+print(json.dumps({**first, "e": float(expm(np.eye(1))[0, 0]),
+                  "same_module": cb is sys.modules["scipy.linalg.cython_blas"],
+                  "capi": len(cb.__pyx_capi__)}))
+"""
+
+
+def test_numbas_blas_probe_does_not_import_scipy_linalg_and_a_later_import_works():
+    """The first kernel load sets up numba's CPU target, whose BLAS probe found the preloaded
+    cython_blas: scipy.linalg is not imported, numba has BLAS; importing scipy.linalg after
+    that works and uses the same extension module."""
+    import math
+    r = subprocess.run([sys.executable, "-c", PROBE, str(ROOT)], capture_output=True, text=True,
+                       timeout=120, cwd=str(ROOT))
+    assert r.returncode == 0, r.stderr[-3000:]
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert not got["scipy_linalg_in"] and got["have_blas"]
+    assert got["e"] == pytest.approx(math.e) and got["same_module"] and got["capi"] > 100
