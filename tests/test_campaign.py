@@ -144,40 +144,6 @@ def test_tiny_campaign_on_local_cluster_rows_failures_and_resume(tmp_path, capsy
     assert (out / "envelope.png").stat().st_size > 0 and (out / "failure_map.png").stat().st_size > 0
 
 
-def test_local_cluster_is_loopback_and_warms_each_worker_once(tmp_path):
-    """The LocalCluster's scheduler, workers and dashboard listen on 127.0.0.1; each worker ran
-    the numba warm-up plugin; runs submitted through ``run_dask`` come back as rows; an
-    interrupted table keeps its rows and the rest runs on the next call."""
-    camp = write(tmp_path, TINY)
-    c = load_campaign(camp)
-    specs = [s for s in expand(c) if s.group == "pch" and s.params["added_mass_scale"] == 1.0]
-    table = RunTable(tmp_path / "runs.csv", c.columns())
-    with time_limit(180), dask_client(workers=2) as client:
-        info = client.scheduler_info()
-        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
-        assert len(info["workers"]) == 2
-        assert all(w.startswith("tcp://127.0.0.1:") for w in info["workers"])
-        assert client.dashboard_link.startswith("http://127.0.0.1:")
-        assert all(v["nanny"].startswith("tcp://127.0.0.1:") for v in info["workers"].values())
-        import os
-
-        import psutil
-        pids = [os.getpid(), *client.run(os.getpid).values()]      # scheduler + nannies here
-        listening = [c.laddr for p in pids for c in psutil.Process(p).net_connections("tcp")
-                     if c.status == psutil.CONN_LISTEN]
-        assert len(listening) >= 5 and all(a.ip == "127.0.0.1" for a in listening), listening
-        warm = client.run(lambda dask_worker: getattr(dask_worker, "auv_warm_s", None))
-        assert len(warm) == 2 and all(v is not None and v > 0 for v in warm.values())
-        run_dask(client, specs[:1], table.append)           # "interrupted" after one run
-        assert len(RunTable(tmp_path / "runs.csv", c.columns()).rows) == 1
-        todo = [s for s in specs if s.run_id not in table.rows]
-        assert len(todo) == 1
-        run_dask(client, todo, table.append)
-    back = RunTable(tmp_path / "runs.csv", c.columns()).rows
-    assert set(back) == {s.run_id for s in specs}
-    assert all(not r["failure"] and r["rms_pos_error_m"] > 0 for r in back.values())
-
-
 def test_run_table_reads_back_what_it_wrote_and_survives_a_layout_change(tmp_path):
     cols = ["run_id", "group", "k", "seed", "failure", "rms_pos_error_m", "worker"]
     t = RunTable(tmp_path / "runs.csv", cols)
@@ -289,25 +255,53 @@ def test_scheduler_option_runs_on_an_existing_cluster_and_leaves_it_running(tmp_
     assert all(r["worker"].endswith(f":{next(iter(pid.values()))}") for r in rows)
 
 
-def test_a_worker_that_dies_mid_run_gives_a_failure_row_and_the_rest_completes(tmp_path):
-    """A worker process killed under a run (allowed-failures 0: the scheduler gives up on the
-    task at once) -> that run's row says KilledWorker; the other runs still come back (a short
-    run the scheduler had already queued on the same worker dies with it: KilledWorker too)."""
+def test_a_local_cluster_is_loopback_warms_resumes_and_survives_a_worker_that_dies(tmp_path):
+    """One LocalCluster of 2 workers (starting one costs about 8 CPU s), in two parts.
+    1. Its scheduler, workers and dashboard listen on 127.0.0.1; each worker ran the numba
+       warm-up plugin; runs submitted through ``run_dask`` come back as rows; an interrupted
+       table keeps its rows and the rest runs on the next call.
+    2. A worker process killed under a run (allowed-failures 0: the scheduler gives up on the
+       task at once) -> that run's row says KilledWorker; the other runs still come back (a
+       short run the scheduler had already queued on the same worker dies with it: KilledWorker
+       too)."""
     import os
     import threading
 
     import dask
+    import psutil
     camp = write(tmp_path, TINY)
     c = load_campaign(camp)
-    ok = [s for s in expand(c) if s.group == "pch" and s.params["added_mass_scale"] == 1.0]
-    long_run = type(ok[0])(**{**ok[0].__dict__, "run_id": "long00000000",
-                              "overrides": {**ok[0].overrides, "duration": 400.0,
-                                            "t_metrics_end": 340.0, "reference": {"t_ramp": 60.0}}})
+    specs = [s for s in expand(c) if s.group == "pch" and s.params["added_mass_scale"] == 1.0]
+    table = RunTable(tmp_path / "runs.csv", c.columns())
+    long_run = type(specs[0])(**{**specs[0].__dict__, "run_id": "long00000000",
+                                 "overrides": {**specs[0].overrides, "duration": 400.0,
+                                               "t_metrics_end": 340.0, "reference": {"t_ramp": 60.0}}})
     rows: list[dict] = []
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), time_limit(180), \
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), time_limit(240), \
             dask_client(workers=2) as client:
+        # 1. loopback, warm-up, resume
+        info = client.scheduler_info()
+        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+        assert len(info["workers"]) == 2
+        assert all(w.startswith("tcp://127.0.0.1:") for w in info["workers"])
+        assert client.dashboard_link.startswith("http://127.0.0.1:")
+        assert all(v["nanny"].startswith("tcp://127.0.0.1:") for v in info["workers"].values())
         pids = client.run(os.getpid)                 # worker address -> its process id
+        listening = [n.laddr for p in [os.getpid(), *pids.values()]      # scheduler + workers
+                     for n in psutil.Process(p).net_connections("tcp") if n.status == psutil.CONN_LISTEN]
+        assert len(listening) >= 5 and all(a.ip == "127.0.0.1" for a in listening), listening
+        warm = client.run(lambda dask_worker: getattr(dask_worker, "auv_warm_s", None))
+        assert len(warm) == 2 and all(v is not None and v > 0 for v in warm.values())
+        run_dask(client, specs[:1], table.append)           # "interrupted" after one run
+        assert len(RunTable(tmp_path / "runs.csv", c.columns()).rows) == 1
+        todo = [s for s in specs if s.run_id not in table.rows]
+        assert len(todo) == 1
+        run_dask(client, todo, table.append)
+        back = RunTable(tmp_path / "runs.csv", c.columns()).rows
+        assert set(back) == {s.run_id for s in specs}
+        assert all(not r["failure"] and r["rms_pos_error_m"] > 0 for r in back.values())
 
+        # 2. a worker killed under the long run
         def kill_when_running() -> None:
             for _ in range(600):
                 for w, keys in client.processing().items():
@@ -317,12 +311,12 @@ def test_a_worker_that_dies_mid_run_gives_a_failure_row_and_the_rest_completes(t
                 threading.Event().wait(0.05)
         killer = threading.Thread(target=kill_when_running, daemon=True)
         killer.start()
-        run_dask(client, [long_run, *ok], rows.append)
+        run_dask(client, [long_run, *specs], rows.append)
         killer.join(5)
     by_id = {r["run_id"]: r for r in rows}
-    assert set(by_id) == {"long00000000", *(s.run_id for s in ok)}
+    assert set(by_id) == {"long00000000", *(s.run_id for s in specs)}
     assert by_id["long00000000"]["failure"].startswith("worker failed: KilledWorker"), by_id["long00000000"]
-    short = [by_id[s.run_id] for s in ok]
+    short = [by_id[s.run_id] for s in specs]
     assert all(r["failure"].startswith("worker failed: KilledWorker") for r in short if r["failure"])
     assert any(not r["failure"] and r["rms_pos_error_m"] > 0 for r in short), [r["failure"] for r in rows]
 
