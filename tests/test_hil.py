@@ -168,8 +168,10 @@ def check_realtime_loop(loop: dict, rate: float, duration: float) -> None:
     assert loop["lateness_max_ms"] < 1e3 * MAX_STALL_S, loop
 
 
+# 50 Hz, the default rate; 200 Hz is kept, under load on both cores, by tests/test_load.py
+# (the same check_realtime_loop), so a second idle run here showed nothing more
 @pytest.mark.realtime                  # rates measured: run alone, not beside the other workers
-@pytest.mark.parametrize("rate", [50.0, 200.0])
+@pytest.mark.parametrize("rate", [50.0])
 def test_realtime_loop_and_sensor_rates_as_configured(tmp_path, rate):
     over = {"duration": 6.0, "reference": {"t_ramp": 2.0}, "controller": {"rate": rate},
             "sensor_overrides": {"ins": {"dropout": 0.1}, "beacon": {"rate": 2.0, "dropout": 0.3}}}
