@@ -183,9 +183,9 @@ def test_the_warm_step_refuses_an_unknown_part_and_shares_the_parts_over_its_job
         warm.main(["--jobs", "0"])
     assert "--jobs must be >= 1" in capsys.readouterr().err
     # the parts go longest first to the least loaded job: the plant's kernel and the EKF's
-    # beside the other observers' and the laws' (12 s against 25 s in one on a cold cache)
-    assert warm.share(warm.PARTS, 2) == [["autopilot"], ["plant", "ekf"]]
-    assert warm.share(warm.PARTS, 5) == [["autopilot"], ["plant"], ["ekf"]]
+    # beside the other observers', the PCH laws' and backstepping's
+    assert warm.share(warm.PARTS, 2) == [["autopilot", "backstepping"], ["plant", "ekf"]]
+    assert warm.share(warm.PARTS, 5) == [["autopilot"], ["plant"], ["ekf"], ["backstepping"]]
     assert warm.share(("ekf",), 2) == [["ekf"]]
     assert warm.main(["--jobs", "2"]) == 0                         # the cache is warm here
     assert "kernels ready" in capsys.readouterr().out

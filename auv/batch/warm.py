@@ -1,7 +1,7 @@
 """Compile (or load from numba's cache) the kernels a closed-loop run calls, before it starts:
 the plant step, the INS sample, the observers' predictions (PCH, fused, Lyapunov), the EKF's
-prediction and updates, the underactuated law's steps (bounded and thesis forms) and the
-chapter 4 PCH laws' step.
+prediction and updates, the underactuated law's steps (bounded and thesis forms), the
+chapter 4 PCH laws' step and the backstepping law's.
 For processes whose runs would rather not start interpreted: campaign workers, and the test
 session (on a cold cache, once for all its processes). Not needed elsewhere: on a cold cache
 each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
@@ -18,23 +18,25 @@ import numpy as np
 VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.yaml"
 
 
-PARTS = ("plant", "ekf", "autopilot")                  # what ``--part`` names
-COLD_S = {"plant": 7.0, "ekf": 5.0, "autopilot": 10.0}  # s to compile each on a cold cache here
+PARTS = ("plant", "ekf", "autopilot", "backstepping")  # what ``--part`` names
+# s to compile each on a cold cache here
+COLD_S = {"plant": 7.0, "ekf": 5.0, "autopilot": 10.0, "backstepping": 4.7}
 
 
 def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> float:
     """Call each kernel of ``parts`` once and wait until its compiled form is in use; the
     seconds it took. "plant": the plant step and the INS sample; "ekf": the EKF's prediction
-    and updates; "autopilot": the other observers' and the laws' kernels."""
+    and updates; "autopilot": the other observers' and the PCH laws' kernels; "backstepping":
+    the backstepping law's step (a plain cached kernel: compiled where it is first called)."""
     t0 = time.perf_counter()
     unknown = set(parts) - set(PARTS)
     if unknown:
         raise ValueError(f"unknown part(s) {sorted(unknown)}: expected {', '.join(PARTS)}")
     from auv.vehicle.model import VehicleModel, load_vehicle
     m = VehicleModel(load_vehicle(vehicle))
-    warm = {"plant": _plant, "ekf": _ekf, "autopilot": _autopilot}
+    warm = {"plant": _plant, "ekf": _ekf, "autopilot": _autopilot, "backstepping": _backstepping}
     for part in parts:
-        missed = [k.disp.py_func.__name__ for k in warm[part](m) if not compiled(k)]
+        missed = [getattr(k, "disp", k).py_func.__name__ for k in warm[part](m) if not compiled(k)]
         if missed:
             raise RuntimeError(f"warm: {part}: {', '.join(missed)} not compiled (the warm-up "
                                f"did not call it again after its wait)")
@@ -43,13 +45,14 @@ def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> 
 
 def compiled(kernel) -> bool:
     """The kernel runs its compiled form: compiled or loaded from the cache in this process
-    (under NUMBA_DISABLE_JIT or AUV_JIT=python there is nothing to compile)."""
+    (under NUMBA_DISABLE_JIT or AUV_JIT=python there is nothing to compile). A plain numba
+    dispatcher: it has a compiled signature."""
     from auv.jit import mode
-    if mode() == "python":
+    if mode() == "python" and hasattr(kernel, "fast"):
         return True
-    if kernel.fast is None:
+    if getattr(kernel, "fast", kernel) is None:
         return False
-    sigs = getattr(kernel.disp, "signatures", None)
+    sigs = getattr(getattr(kernel, "disp", kernel), "signatures", None)
     return sigs is None or len(sigs) > 0
 
 
@@ -119,6 +122,16 @@ def _autopilot(m) -> list:
         k.wait()
     each_once()                     # each kernel once more: the ones that waited in the queue compile here
     return ks
+
+
+def _backstepping(m) -> list:
+    from autopilot.control import _kernels
+    from autopilot.control.backstepping import Backstepping, BacksteppingGains
+    from autopilot.guidance.trajectories import Reference
+    z, nu = np.zeros(6), np.array([1.0, 0, 0, 0, 0, 0])      # moving: the law divides by the speed
+    law = Backstepping(m, BacksteppingGains(5.0, np.full(3, 500.0), np.full(2, 10.0), np.zeros(3)))
+    law.step(0.0, z, nu, Reference(z, nu, z, z), 0.02)       # compiles it, or loads it from the cache
+    return [_kernels.backstepping_step]
 
 
 def share(parts: tuple[str, ...], jobs: int) -> list[list[str]]:
