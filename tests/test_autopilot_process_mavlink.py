@@ -49,7 +49,7 @@ OVER = {"reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
 # time (streams, acks, link loss), and a flat-out stack would burn two cores meanwhile (about
 # 30x real time here: 1.3 CPU s per wall s) for simulated time no test looks at. This file's
 # and test_signing.py's tests wait on the wall clock alone: at 2x they took the same wall time
-# as at 5x for 34 CPU s instead of 74 (serial, /usr/bin/time). A stack whose tests also wait
+# as at 5x for 24.7 CPU s instead of 32.4 (serial, /usr/bin/time). A stack whose tests also wait
 # for the vehicle to fly (a mission, a linger, a second station's stream counts) keeps SPEEDUP:
 # at 2x those took 20 % more wall time for 7 % less CPU.
 SPEEDUP = 5.0
