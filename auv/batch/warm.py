@@ -19,8 +19,8 @@ VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.
 
 
 PARTS = ("plant", "ekf", "autopilot", "backstepping")  # what ``--part`` names
-# s to compile each on a cold cache here
-COLD_S = {"plant": 7.0, "ekf": 5.0, "autopilot": 10.0, "backstepping": 4.7}
+# s to compile each alone on a cold cache here (``--part P``, one at a time)
+COLD_S = {"plant": 8.3, "ekf": 7.2, "autopilot": 13.2, "backstepping": 5.7}
 
 
 def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> float:
