@@ -11,8 +11,8 @@ in its pyproject.toml::
 
 What a plugin class provides (its attributes and static methods; the registry makes no
 instance of it) is described for each group in docs/plugins.md. Reading the installed
-distributions' metadata takes about 30 ms, so the table of a group is kept while the import path
-is unchanged: the folders on ``sys.path`` and their modification times (installing or removing
+distributions' metadata takes about 10 ms (once for all groups), so the tables are kept while
+the import path is unchanged: the folders on ``sys.path`` and their modification times (installing or removing
 a package adds or removes a ``*.dist-info`` folder, which changes its folder's time), so a
 package installed while a process runs is seen by the next scenario it loads.
 """
@@ -43,15 +43,18 @@ def _path_state() -> tuple:
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=8)
-def _scan(group: str, state: tuple) -> dict[str, EntryPoint]:
-    return {ep.name: ep for ep in entry_points(group=group)}
+@functools.lru_cache(maxsize=4)
+def _scan(state: tuple) -> dict[str, dict[str, EntryPoint]]:
+    """Every group's entry points from one read of the installed distributions (a read per
+    group took 3 of them: about 32 ms against 10 ms at a process start)."""
+    eps = entry_points()
+    return {group: {ep.name: ep for ep in eps.select(group=group)} for group in GROUPS.values()}
 
 
 def _entries(kind: str) -> dict[str, EntryPoint]:
     if kind not in GROUPS:
         raise ValueError(f"unknown plugin kind {kind!r} (one of {sorted(GROUPS)})")
-    return dict(_scan(GROUPS[kind], _path_state()))
+    return dict(_scan(_path_state())[GROUPS[kind]])
 
 
 def names(kind: str) -> tuple[str, ...]:
