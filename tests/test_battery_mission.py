@@ -18,7 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from tests.test_autopilot_mavlink import free_udp_port
-from tests.test_autopilot_process_mavlink import ARM, CUSTOM, SET_MODE, arm_when_ready
+from tests.test_autopilot_process_mavlink import CUSTOM, SET_MODE, arm_when_ready
 from tests.test_hil import Stack
 from tests.test_mavlink_vehicle import Gcs
 from auv.vehicle.geo import ned_to_geodetic

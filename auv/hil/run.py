@@ -131,7 +131,7 @@ def resolve(target: Path, spacing: float, out: Path, observer: str | None,
         sc_path = (scenario or FIELD_SCENARIO).resolve()
         name, ground_mission = target.stem, target
         over = {"duration": _plan_duration(rest, origin), "t_metrics_end": None}
-    elif "scenario" in (data := load_yaml(target)):               # a scripted mission
+    elif "scenario" in load_yaml(target):                         # a scripted mission
         from auv.scenario.missions import load_mission
         m = load_mission(target)
         if m.trajectory is not None:
