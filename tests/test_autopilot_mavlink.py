@@ -62,13 +62,15 @@ def upload(conn, pts_ned: list[list[float]], speed: float = 1.0) -> int:
 
 
 @contextmanager
-def mavlink_stack(tmp_path, origin: Origin = ORIGIN):
-    """The real plant and autopilot processes (lockstep, 900 s of simulation), MAVLink on a
-    free loopback port: yields (Stack, port) once the autopilot serves; stops both by PID."""
+def mavlink_stack(tmp_path, origin: Origin = ORIGIN, speedup: float | None = None):
+    """The real plant and autopilot processes (lockstep, 900 s of simulation; at most
+    ``speedup`` x real time when given), MAVLink on a free loopback port: yields (Stack, port)
+    once the autopilot serves; stops both by PID."""
     port = free_udp_port()
     over = {"duration": 900.0, "reference": {"t_ramp": 10.0}, "initial": {"position": [0, 0, 5]},
             "observer": {"initial_error": {"position": [0, 0, 0]}}}
     st = Stack(tmp_path, over, clock="lockstep",
+               extra_plant=["--speedup", f"{speedup:g}"] if speedup else [],
                extra_ap=["--mavlink", f"udpin:127.0.0.1:{port}", "--origin",
                          f"{origin.lat},{origin.lon},0"])
     try:

@@ -32,6 +32,7 @@ from pymavlink import mavutil
 from tests.interop_helpers import (ORIGIN, LineReader, VehicleThread, free_udp_port,
                                    stop_process)
 from tests.test_autopilot_mavlink import mavlink_stack
+from tests.test_autopilot_process_mavlink import SPEEDUP
 from auv.vehicle.geo import geodetic_to_ned, ned_to_geodetic
 
 ML = mavutil.mavlink
@@ -45,8 +46,11 @@ def geo(n: float, e: float, depth: float) -> tuple[float, float, float]:
 
 @pytest.fixture
 def autopilot(tmp_path):
-    """The real plant and autopilot processes (lockstep), MAVLink on a free loopback port."""
-    with mavlink_stack(tmp_path, ORIGIN) as (st, port):
+    """The real plant and autopilot processes (lockstep, paced at SPEEDUP x real time),
+    MAVLink on a free loopback port. Flat out (about 30x) the vehicle, unarmed at 5 m, drifted
+    2.5 m and rose 3 m in the vehicle time a loaded machine's MAVSDK took to connect, and the
+    start position check failed once in CI; paced, a second of the client's is 5 s of it."""
+    with mavlink_stack(tmp_path, ORIGIN, speedup=SPEEDUP) as (st, port):
         yield st, port
 
 

@@ -145,7 +145,6 @@ def resolve(target: Path, spacing: float, out: Path, observer: str | None,
         sc_path, origin, ground_mission, plant_mission, name = m.scenario, m.origin, target, target, m.name
         over = merge(over, m.laws)
     else:                                                          # a scenario
-        del data
         sc_path, origin, ground_mission, name = target, DEFAULT_ORIGIN, None, target.stem
     law = _law_defaults(sc_path, form)
     over = merge(merge(law, over), SURFACE_START)
