@@ -75,9 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / ("metrics.json" if closed else "summary.json")).write_text(json.dumps(summ, indent=2))
     save_histories(out, res, cl.log if closed else None)
-    if closed:
-        if cl.faults:
-            con.print(f"[yellow]controller faults: {cl.faults} (last: {cl.last_fault})[/yellow]")
+    if closed and cl.faults:
+        con.print(f"[yellow]controller faults: {cl.faults} (last: {cl.last_fault})[/yellow]")
     if not args.no_plots:
         from .plots import plot_closed_loop, plot_run
         plot_closed_loop(cl, out, sc.name) if closed else plot_run(res, out, sc.name)

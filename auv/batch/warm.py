@@ -65,17 +65,12 @@ def _plant(m) -> list:
     plant.reset()
     ins = Ins(np.random.default_rng(0))
 
-    def an_ins_period() -> None:                 # plant steps up to the next INS sample, sampled
+    def an_ins_period() -> None:                 # a plant step or more, to the next INS sample
+        plant.step(np.zeros(plant.n_u))
         while plant.state.t + 1e-9 < ins.next_meas:
             plant.step(np.zeros(plant.n_u))
         ins.poll(plant.state)
-    an_ins_period()
-    an_ins_period()                              # each kernel's second call: its child may start
-    kernels = [plant_kernel, ins_measure]
-    for k in kernels:
-        k.wait()
-    an_ins_period()                              # the ones that waited in the queue compile here
-    return kernels
+    return _call_wait_call(an_ins_period, [plant_kernel, ins_measure])
 
 
 def _ekf(m) -> list:
@@ -85,12 +80,8 @@ def _ekf(m) -> list:
     z = np.zeros(6)
     samples = [InsSample(0.02, 0.02, z[:3], z[:3], z[:3], z[:3]), DepthSample(0.02, 0.02, 0.0),
                BeaconFix(0.02, 0.02, z[:3], 1.0)]
-    EKF(m, EKFGains(), z).update(0.02, samples, z)
-    ks = [kernels.predict_step, kernels.ins_update_step, kernels.update_step]
-    for k in ks:
-        k.wait()
-    EKF(m, EKFGains(), z).update(0.02, samples, z)       # the ones that waited compile here
-    return ks
+    return _call_wait_call(lambda: EKF(m, EKFGains(), z).update(0.02, samples, z),
+                           [kernels.predict_step, kernels.ins_update_step, kernels.update_step])
 
 
 def _autopilot(m) -> list:
@@ -115,13 +106,20 @@ def _autopilot(m) -> list:
         law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    each_once()
-    ks = [predict.pch_advance, predict.fused_tick, predict.lyapunov_advance,
-          underactuated_kernel.bounded_step, underactuated_kernel.thesis_step, pch_kernel.pch_step]
-    for k in ks:
+    return _call_wait_call(each_once, [predict.pch_advance, predict.fused_tick,
+                                       predict.lyapunov_advance, underactuated_kernel.bounded_step,
+                                       underactuated_kernel.thesis_step, pch_kernel.pch_step])
+
+
+def _call_wait_call(call, kernels: list) -> list:
+    """``call`` (which calls each of ``kernels``), a wait for each kernel's compile, and
+    ``call`` again: a kernel still queued behind another's compile at its wait is compiled
+    at its next call (``BackgroundKernel.wait``), so every part makes one. The kernels."""
+    call()
+    for k in kernels:
         k.wait()
-    each_once()                     # each kernel once more: the ones that waited in the queue compile here
-    return ks
+    call()
+    return kernels
 
 
 def _backstepping(m) -> list:
