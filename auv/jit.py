@@ -116,19 +116,34 @@ def _signature(disp: Any, args: tuple) -> tuple:
 def _load_cached(disp: Any, sig: tuple) -> bool:
     """Load the compiled kernel for ``sig`` from numba's cache into ``disp``, as
     ``Dispatcher.compile`` does before it compiles (numba 0.6x: its cache-hit branch); False
-    when the cache does not have it (or cannot be read: then the caller compiles)."""
+    when the cache does not have it (or cannot be read: then the caller compiles).
+
+    Without numba's ``target_context.refresh()`` first: that imports and installs every
+    lowering and typing registry numba has (0.15-0.3 s of CPU of every process start here,
+    ``tests/test_plant_jit.py``), which a compile needs and the load of a compiled library does
+    not (its C helpers are linked by the context's creation; the runtime it allocates with is
+    started here). Where that load fails all the same, numba's own load, refresh and all."""
     if disp.overloads.get(sig) is not None:
         return True
+    ctx = disp.targetctx
     try:
-        cres = disp._cache.load_overload(sig, disp.targetctx)
-        if cres is None:
+        from numba.core.runtime import rtsys
+        rtsys.initialize(ctx)
+        cres = disp._cache._load_overload(sig, ctx)
+    except Exception:                                    # numba's own way, refresh first
+        try:
+            cres = disp._cache.load_overload(sig, ctx)
+        except Exception:                                # an unreadable cache: compile
             return False
+    if cres is None:
+        return False
+    try:
         disp._cache_hits[sig] += 1
         if not cres.objectmode:
-            disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+            ctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
         disp.add_overload(cres)
         return True
-    except Exception:                                    # an unreadable cache: compile
+    except Exception:
         return False
 
 

@@ -222,3 +222,39 @@ def test_numbas_blas_probe_does_not_import_scipy_linalg_and_a_later_import_works
     got = json.loads(r.stdout.strip().splitlines()[-1])
     assert not got["scipy_linalg_in"] and got["have_blas"]
     assert got["e"] == pytest.approx(math.e) and got["same_module"] and got["capi"] > 100
+
+
+LOAD = r"""
+import json, sys
+import numpy as np
+from plant_sim import Plant
+from plant_sim.integrator import plant_kernel
+from auv.vehicle.model import VehicleModel, load_vehicle
+p = Plant(VehicleModel(load_vehicle(sys.argv[1] + "/configs/vehicles/mares.yaml")))
+p.reset(position=(1.0, -2.0, 3.0), euler=(0.1, -0.05, 0.7), nu=(1.0, 0.1, -0.1, 0.02, 0.0, 0.05))
+for _ in range(20):
+    p.step(np.array([20.0, 15.0, -3.0, 4.0]))
+out = {"x": p.x.tolist(), "compiled": plant_kernel.fast is not None,
+       "hits": sum(plant_kernel.disp.stats.cache_hits.values()),
+       "refreshed": "numba.np.polynomial.polynomial_core" in sys.modules}
+from numba import njit                          # a compile after that: numba refreshes as usual
+out["compiled_later"] = float(njit(lambda a: np.sum(a * 2.0))(np.arange(4.0)))
+out["refreshed_later"] = "numba.np.polynomial.polynomial_core" in sys.modules
+print(json.dumps(out))
+"""
+
+
+def test_a_cached_kernel_loads_without_numbas_refresh_and_steps_as_the_python_kernel():
+    """The first call loads the plant's kernel from the (warm) cache without numba's
+    registry refresh (none of the modules only it imports is in), and 20 steps give the
+    interpreted kernel's state bit for bit; a later compile in the same process still works."""
+    def run(jit: str) -> dict:
+        r = subprocess.run([sys.executable, "-c", LOAD, str(ROOT)], capture_output=True, text=True,
+                           timeout=120, cwd=str(ROOT), env={**os.environ, "AUV_JIT": jit})
+        assert r.returncode == 0, r.stderr[-3000:]
+        return json.loads(r.stdout.strip().splitlines()[-1])
+    fast, slow = run("background"), run("python")
+    assert fast["compiled"] and fast["hits"] == 1 and not fast["refreshed"]
+    assert not slow["compiled"]
+    assert fast["x"] == slow["x"]
+    assert fast["compiled_later"] == 12.0 and fast["refreshed_later"]
