@@ -15,12 +15,14 @@ autopilot (``process_logs``) that the tests compare with a batch run.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
-from auv.record.reader import RunData, read_run
 from auv.record.recorder import Recorder
+
+if TYPE_CHECKING:                  # the reader (and the mcap package) only where a run is read back
+    from auv.record.reader import RunData
 
 FILES = {"plant": "plant.mcap", "autopilot": "autopilot.mcap"}
 
@@ -63,6 +65,7 @@ def run_files(paths: Iterable[str | Path]) -> list[Path]:
 
 def read_folder(out: Path) -> RunData:
     """The run of a process-stack folder (plant.mcap + autopilot.mcap merged)."""
+    from auv.record.reader import read_run
     return read_run(run_files([out]))
 
 
