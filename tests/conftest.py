@@ -157,61 +157,31 @@ def work_units(items) -> dict[int, str]:
     return unit
 
 
-WARM = pytest.StashKey["subprocess.Popen"]()
-
-
 def pytest_configure(config) -> None:
     # xdist would otherwise reorder the units by their number of tests (its default), which
     # puts the long files with few tests last
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
-    if hasattr(config, "workerinput"):              # once, in the controller (or a plain run)
-        return
-    warm = start_warm()
-    if workers(config):
-        config.stash[WARM] = warm                   # compiling while the workers start and collect
-    else:
-        finish_warm(warm)
+    if not hasattr(config, "workerinput"):          # once, in the controller (or a plain run)
+        warm_kernels()
 
 
-def workers(config) -> bool:
-    """True when this session hands its tests to xdist workers (``-n N``, N > 0)."""
-    n = config.getoption("numprocesses", None)
-    return bool(n) and config.getoption("dist", "no") != "no"
-
-
-def start_warm():
+def warm_kernels() -> None:
     """Compile the kernels of a closed-loop run (the plant's, the observers', the laws':
     auv/batch/warm.py, in two processes) into numba's cache before any test (about 16 s on a
     fresh clone, 2 s when they are there already): otherwise on a cold cache every process of
     the first tests would interpret them while its own child compiles them (auv/jit.py), and
-    tests/test_plant_jit.py tests that path on a cache of its own."""
+    tests/test_plant_jit.py tests that path on a cache of its own. Before the workers start:
+    run while they start and collect, it took 32 s instead of 16 in a clean CI run (their
+    first imports write the bytecode of every module), and the run as long as before."""
     import os
     import subprocess
     import sys
-    return subprocess.Popen([sys.executable, "-m", "auv.batch.warm", "--jobs", "2"],
-                            env={**os.environ, "AUV_JIT": "wait"}, cwd=str(ROOT))
-
-
-def finish_warm(warm) -> None:
-    if warm.wait(timeout=600) != 0:
+    r = subprocess.run([sys.executable, "-m", "auv.batch.warm", "--jobs", "2"],
+                       env={**os.environ, "AUV_JIT": "wait"}, timeout=600, cwd=str(ROOT))
+    if r.returncode != 0:
         raise pytest.UsageError(f"the kernels' warm-up (python -m auv.batch.warm) failed: exit "
-                                f"{warm.returncode}")
-
-
-@pytest.hookimpl(optionalhook=True)
-def pytest_xdist_node_collection_finished(node, ids) -> None:
-    """The barrier: xdist hands out no test before every worker has reported its collection,
-    and this (the controller, at each report) returns only once the kernels are compiled."""
-    warm = node.config.stash.get(WARM, None)
-    if warm is not None:
-        finish_warm(warm)
-
-
-def pytest_unconfigure(config) -> None:
-    warm = config.stash.get(WARM, None)             # a session that ended before the barrier
-    if warm is not None and warm.poll() is None:
-        warm.wait(timeout=600)
+                                f"{r.returncode}")
 
 
 def pytest_collection_modifyitems(items) -> None:
