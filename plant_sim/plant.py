@@ -167,12 +167,9 @@ class Plant:
         self._y = y
         self._u = u                 # as applied (masked); plant_step rejected a non-finite u
         if bat is not None:
-            dt = self.dt
-            for P in Y[:, nx + 10 + nb].tolist():
-                bat.step_power(P, dt)                  # the thrust applied (module doc)
+            bat.step_powers(Y[:, nx + 10 + nb].tolist(), self.dt)   # the thrust applied (module doc)
         if not cur._idle:
-            for j in range(m):
-                gm.commit(Y[j, nx + 9:nx + 9 + nb])
+            gm.commit_steps(m, Y[m - 1, nx + 9:nx + 9 + nb])
         self._k += m
         self.t = self._t0 + self._k * self.dt     # no accumulated round-off
         return Y

@@ -54,6 +54,25 @@ def _truth(t: float) -> PlantState:
 
 
 # -- the model -----------------------------------------------------------------------------
+def test_step_powers_is_step_power_in_turn_bit_for_bit(cfg):
+    """The plant's block of steps (``step_powers``) leaves the pack as the same loads one
+    ``step_power`` at a time: over the whole charge (every OCV segment) and past the maximum
+    power point (held there and counted), with a small pack so that it empties."""
+    rng = np.random.default_rng(5)
+    a, b = battery(cfg, capacity_ah=0.05), battery(cfg, capacity_ah=0.05)
+    E0 = float(cfg.ocv_v[-1])
+    p_max = E0 ** 2 / (4 * cfg.internal_resistance)
+    n = 0
+    while a.soc > 0.0 and n < 4000:
+        loads = rng.uniform(0.0, 1.3 * p_max, rng.integers(1, 6)).tolist()
+        a.step_powers(loads, 0.005)
+        for P in loads:
+            b.step_power(P, 0.005)
+        assert (a.consumed_ah, a.power, a.n_overload) == (b.consumed_ah, b.power, b.n_overload)
+        n += 1
+    assert a.soc == 0.0 and a.n_overload > 0 and n > 10
+
+
 def test_shipped_pack_is_about_600_wh_7s_li_ion(cfg):
     assert cfg.capacity_ah == 23.0 and cfg.hotel_load == 25.0
     assert cfg.thruster_max_power.tolist() == [110.0] * 4

@@ -185,6 +185,22 @@ class Battery:
         self.consumed_ah = min(self.consumed_ah + I * dt / 3600.0, self._cap)
         self.power = P
 
+    def step_powers(self, loads: list[float], dt: float) -> None:
+        """``step_power`` for each load in turn (the plant's steps of one call), without a
+        method call per step: the same arithmetic in the same order."""
+        cap, R = self._cap, self._R
+        power, consumed = self.power, self.consumed_ah
+        for P in loads:
+            Pm = 0.5 * (power + P)
+            x = 1.0 - consumed / cap
+            lo, hi, v0, slope = self._seg
+            E = v0 + slope * (x - lo) if lo <= x <= hi else self.ocv(x)
+            disc = E * E - 4.0 * R * Pm
+            I = 2.0 * Pm / (E + math.sqrt(disc)) if disc >= 0.0 else self.current_for(Pm, x)
+            consumed = min(consumed + I * dt / 3600.0, cap)
+            power = P
+        self.consumed_ah, self.power = consumed, power
+
     def drain(self, ah: float) -> None:
         """Remove ``ah`` (>= 0) of charge at once; the pack stops at empty."""
         if not ah >= 0:

@@ -130,3 +130,9 @@ class GaussMarkov:
         """The step computed elsewhere with the row ``take_noise`` gave: b is the new bias."""
         self._i += 1
         self.b = b
+
+    def commit_steps(self, m: int, b: np.ndarray) -> None:
+        """``commit`` of m steps computed elsewhere (rows ``take_noise`` gave on): b is the
+        bias after the last of them (m commits leave just that)."""
+        self._i += m
+        self.b = b
