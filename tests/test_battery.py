@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from auv.batch.closed_loop import run_closed_loop
 from auv.batch.metrics import closed_loop_metrics
@@ -97,6 +96,7 @@ def test_hotel_load_for_one_hour_matches_an_ode_of_the_current(cfg):
             i = P / (E - i * R)
         return i
 
+    from scipy.integrate import solve_ivp       # here: collection would import it in every worker
     ref = solve_ivp(lambda t, q: [current(q[0]) / 3600.0], (0.0, 3600.0), [0.0], rtol=1e-10, atol=1e-12)
     q_ref = float(ref.y[0, -1])
     print(f"1 h at {P:g} W: {b.consumed_ah:.9f} Ah (ODE {q_ref:.9f} Ah, P/V_full {P / 29.4:.6f} Ah)")
@@ -187,6 +187,7 @@ def test_the_plant_drains_it_from_the_lagged_applied_thrust(mares):
         f = 51.0 * (1.0 - math.exp(-t / Tf))
         return b.current_for(25.0 + 4 * 110.0 * (f / 51.0) ** 1.5, soc=1.0 - q / cfg.capacity_ah)
 
+    from scipy.integrate import solve_ivp
     ode = solve_ivp(lambda t, q: [amps(t, q[0]) / 3600.0], (0.0, 2.0), [0.0], rtol=1e-10,
                     atol=1e-14, max_step=0.01)
     ref = float(ode.y[0, -1])

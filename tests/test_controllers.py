@@ -5,7 +5,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from autopilot.control.adaptive import l2_damping, theta_hat_dot
 from autopilot.control.backstepping import Backstepping, BacksteppingGains
@@ -161,6 +160,7 @@ def test_example_4_1_adaptive_estimates_converge():
         xdot = A @ (x + dH) - I2 @ th
         return np.concatenate([xdot, theta_hat_dot(I2, I2, I2, x)])
 
+    from scipy.integrate import solve_ivp       # here: collection would import it in every worker
     sol = solve_ivp(f, (0, 60), [1.0, 1.0, 0.0, 0.0], rtol=1e-9, atol=1e-12)
     assert np.allclose(sol.y[2:, -1], eps, atol=1e-3)
     assert np.allclose(sol.y[:2, -1], 0.0, atol=1e-3)

@@ -12,7 +12,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from autopilot.core import MemoryLog
 from autopilot.factory import build_autopilot
@@ -79,6 +78,7 @@ def nees(run: dict, idx: list[int]) -> float:
 
 
 def bounds(n_runs: int, dof: int) -> tuple[float, float]:
+    from scipy.stats import chi2                # here: collection would import it in every worker
     return chi2.ppf(0.005, n_runs * dof) / n_runs, chi2.ppf(0.995, n_runs * dof) / n_runs
 
 
@@ -103,6 +103,7 @@ def test_ekf_fix_nis_within_chi2_bounds(runs):
     # at 1 Hz with 30 % dropout: 0.7 fixes per s, less the first s and the gate (120 s: 77-88 per
     # seed); the bound is the former 80 per 150 s run, scaled to the run length
     assert n > 80.0 / 150.0 * DURATION * len(runs)
+    from scipy.stats import chi2
     assert chi2.ppf(0.005, 2 * n) < total < chi2.ppf(0.995, 2 * n), total / n
     for c, dof in (("ins", 9), ("depth", 1)):               # not over-confident on the others
         assert np.mean([r["nis_sum"][c] / r["nis_count"][c] for r in runs]) < 1.5 * dof

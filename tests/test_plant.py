@@ -5,7 +5,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from plant_sim import CurrentConfig, Plant, simulate
 from auv.vehicle.kinematics import J
@@ -47,6 +46,7 @@ def test_quaternion_plant_agrees_with_euler_integration(mares):
         eta, nu = x[:6], x[6:]
         return np.concatenate([J(eta) @ nu, mares.nu_dot(eta, nu, tau)])
 
+    from scipy.integrate import solve_ivp       # here: collection would import it in every worker
     sol = solve_ivp(f, (0, 20.0), np.concatenate([eta0, np.zeros(6)]), rtol=1e-9, atol=1e-11,
                     t_eval=res.t[::200])
     assert np.abs(sol.y[4]).max() < np.radians(30)

@@ -8,8 +8,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
-from scipy.optimize import brentq
 
 from plant_sim import CurrentConfig, Plant, simulate
 from plant_sim.integrator import applied_tau, pack_params, plant_deriv, rk4_step
@@ -38,6 +36,7 @@ def _steady_bias(b) -> CurrentConfig:
 
 def _z_float(d: float, W: float, B: float) -> float:
     """The depth at which f(z) B = W (one root in the band |z| < d/2 for W < B)."""
+    from scipy.optimize import brentq           # here: collection would import it in every worker
     return brentq(lambda z: immersed_fraction(z, d) * B - W, -0.5 * d, 0.5 * d, xtol=1e-12)
 
 
@@ -69,6 +68,7 @@ def test_immersed_fraction_ends_middle_monotone_continuous_and_is_the_segment_ar
     # independent check: the segment area is the integral of the waterline chord 2 sqrt(h(d-h))
     for zi in (-0.09, -0.05, -0.013, 0.0, 0.031, 0.07, 0.099):
         h = zi + 0.5 * d
+        from scipy.integrate import quad        # (not at collection: every worker would import scipy.integrate)
         area = quad(lambda s: 2.0 * math.sqrt(s * (d - s)), 0.0, h)[0]
         assert immersed_fraction(zi, d) == pytest.approx(area / (math.pi * d * d / 4), abs=1e-10)
         eps = 1e-7                                           # df/dz = chord / area
