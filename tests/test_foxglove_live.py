@@ -31,7 +31,6 @@ import foxglove.layouts as fl
 import numpy as np
 import pytest
 import websockets
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from auv.record.live import LIVE_TOPICS, GeoMap, LiveView, LiveViewError
 from auv.record.recorder import VehicleGeometry
@@ -81,6 +80,7 @@ def stop(p: subprocess.Popen) -> None:
 def decoder(channel: dict):
     """A protobuf message class from the channel's advertised FileDescriptorSet."""
     assert channel["encoding"] == "protobuf" and channel["schemaEncoding"] == "protobuf", channel
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory  # (not at collection)
     fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
     pool = descriptor_pool.DescriptorPool()
     todo = list(fds.file)

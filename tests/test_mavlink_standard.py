@@ -17,7 +17,6 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np
 import pymap3d
 import pytest
-from pymavlink.dialects.v10 import common as mav1
 
 from autopilot.process.mavlink import dialect
 from autopilot.process.mavlink.vehicle import CAPABILITIES, MODE_ORDER, STANDARD_MODES
@@ -173,6 +172,7 @@ def test_protocol_version_is_answered(station, signed):
 
 def _v1_set_mode(port: int, custom: int) -> None:
     import socket
+    from pymavlink.dialects.v10 import common as mav1   # MAVLink 1: this test only (not at collection)
     p = mav1.MAVLink(None, srcSystem=251, srcComponent=190)
     buf = mav1.MAVLink_command_long_message(1, 1, D.MAV_CMD_DO_SET_MODE, 0, 1, custom, 0, 0, 0,
                                             0, 0).pack(p)
