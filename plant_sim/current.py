@@ -15,7 +15,7 @@ class OceanCurrent:
     """Holds the current bias process; ``step(h)`` advances it and returns b.
 
     The plant advances it inside its compiled step (``plant_sim.integrator.plant_step``) with
-    ``gauss_markov`` (the process: its coefficients, noise rows and ``commit``) and ``idle``;
+    ``gauss_markov`` (the process: its coefficients, noise rows and ``commit_steps``) and ``idle``;
     ``step`` is the same computation in numpy."""
 
     def __init__(self, cfg: CurrentConfig, rng: np.random.Generator) -> None:

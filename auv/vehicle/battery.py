@@ -174,24 +174,16 @@ class Battery:
 
     def step_power(self, P: float, dt: float) -> None:
         """Advance dt (s) with the load ``P`` (W) at the end of the step (``load_power`` of the
-        thrust then; the plant computes it in its compiled step). Called every plant step:
-        ``current_for`` written out."""
-        Pm = 0.5 * (self.power + P)                           # trapezoidal rule on the load
-        x = 1.0 - self.consumed_ah / self._cap
-        lo, hi, v0, slope = self._seg
-        E = v0 + slope * (x - lo) if lo <= x <= hi else self.ocv(x)
-        disc = E * E - 4.0 * self._R * Pm
-        I = 2.0 * Pm / (E + math.sqrt(disc)) if disc >= 0.0 else self.current_for(Pm, x)
-        self.consumed_ah = min(self.consumed_ah + I * dt / 3600.0, self._cap)
-        self.power = P
+        thrust then; the plant computes it in its compiled step): ``step_powers`` of one load."""
+        self.step_powers((P,), dt)
 
-    def step_powers(self, loads: list[float], dt: float) -> None:
-        """``step_power`` for each load in turn (the plant's steps of one call), without a
-        method call per step: the same arithmetic in the same order."""
+    def step_powers(self, loads, dt: float) -> None:
+        """Advance one step of dt (s) per load (W, at the end of each step; the plant's steps
+        of one call): the trapezoidal rule on the load, ``current_for`` written out."""
         cap, R = self._cap, self._R
         power, consumed = self.power, self.consumed_ah
         for P in loads:
-            Pm = 0.5 * (power + P)
+            Pm = 0.5 * (power + P)                            # trapezoidal rule on the load
             x = 1.0 - consumed / cap
             lo, hi, v0, slope = self._seg
             E = v0 + slope * (x - lo) if lo <= x <= hi else self.ocv(x)

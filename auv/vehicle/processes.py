@@ -11,7 +11,7 @@ those of one ``standard_normal`` call per block); the step's coefficients e^{-h/
 noise sd are computed once per step length h (and again when T, B or b_max are assigned), and
 w = sd n once per block: a step is then two array operations (plus a clamp when b_max is set).
 The plant steps the current's process inside its compiled step with the same arithmetic
-(``kernel_coefficients``, ``take_noise``, ``commit``).
+(``kernel_coefficients``, ``take_noise``, ``commit_steps``).
 """
 from __future__ import annotations
 
@@ -126,13 +126,8 @@ class GaussMarkov:
             self._draw()
         return self._noise, self._i
 
-    def commit(self, b: np.ndarray) -> None:
-        """The step computed elsewhere with the row ``take_noise`` gave: b is the new bias."""
-        self._i += 1
-        self.b = b
-
     def commit_steps(self, m: int, b: np.ndarray) -> None:
-        """``commit`` of m steps computed elsewhere (rows ``take_noise`` gave on): b is the
-        bias after the last of them (m commits leave just that)."""
+        """m steps computed elsewhere with the rows ``take_noise`` gave on: b is the bias
+        after the last of them."""
         self._i += m
         self.b = b
