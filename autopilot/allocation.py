@@ -13,6 +13,8 @@ import numpy as np
 
 from auv.vehicle.thrusters import ThrusterGeometry
 
+from .actuation_kernel import priority_forces
+
 
 class PriorityAllocator:
     """Thruster forces for a generalised force on the actuated axes, saturation-aware.
@@ -32,42 +34,32 @@ class PriorityAllocator:
             raise ValueError(f"thrusters cannot act on axes {missing}")
         self.actuated = list(actuated_idx)
         self.pinv = np.linalg.pinv(B[self.rows])
-        self.f_min, self.f_max = thrusters.f_min, thrusters.f_max
+        self.f_min, self.f_max = float(thrusters.f_min), float(thrusters.f_max)
         self._lo = np.array([1.0 if (i in self.actuated and i < 3) else 0.0 for i in self.rows])
         self._hi = np.array([1.0 if (i in self.actuated and i >= 3) else 0.0 for i in self.rows])
-        # per thruster, the pseudo-inverse's (axis, weight) pairs of the attitude and the
-        # translational rows, on floats (a step costs Python arithmetic, not numpy calls)
+        # per thruster, the pseudo-inverse's non-zero (axis, weight) pairs of the attitude and
+        # of the translational rows, in row order, as padded tables for the compiled kernel
         P = self.pinv
-        self._P_hi = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._hi[c] and P[k, c] != 0.0]
-                      for k in range(P.shape[0])]
-        self._P_lo = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._lo[c] and P[k, c] != 0.0]
-                      for k in range(P.shape[0])]
+        hi = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._hi[c] and P[k, c] != 0.0]
+              for k in range(P.shape[0])]
+        lo = [[(r, float(P[k, c])) for c, r in enumerate(self.rows) if self._lo[c] and P[k, c] != 0.0]
+              for k in range(P.shape[0])]
+        self.tables = _tables(hi) + _tables(lo)
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
-        """Thruster forces (n_thr,) for the requested generalised force."""
-        want = tau.tolist()
-        f_hi, f_lo = [], []
-        for row_hi, row_lo in zip(self._P_hi, self._P_lo):
-            a = 0.0
-            for r, w in row_hi:
-                a += w * want[r]
-            b = 0.0
-            for r, w in row_lo:
-                b += w * want[r]
-            f_hi.append(a)
-            f_lo.append(b)
-        f_max, f_min = self.f_max, self.f_min
-        f = [a + b for a, b in zip(f_hi, f_lo)]
-        if max(f) <= f_max and min(f) >= f_min:
-            return np.array(f)
-        s = 1.0                                  # largest s with f_min <= f_hi + s f_lo <= f_max
-        for a, b in zip(f_hi, f_lo):
-            if b > 1e-12:
-                s = min(s, (f_max - a) / b)
-            elif b < -1e-12:
-                s = min(s, (f_min - a) / b)
-        s = max(0.0, s)
-        return np.array([a + s * b for a, b in zip(f_hi, f_lo)])
+        """Thruster forces (n_thr,) for the requested generalised force (6,)."""
+        return priority_forces(np.ascontiguousarray(tau, dtype=np.float64), *self.tables,
+                               self.f_min, self.f_max)
+
+
+def _tables(pairs: list[list[tuple[int, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, weights, counts) of per-thruster (axis, weight) lists, padded to the longest."""
+    m = max(1, max(len(p) for p in pairs))
+    rows, weights = np.zeros((len(pairs), m), dtype=np.int64), np.zeros((len(pairs), m))
+    for k, p in enumerate(pairs):
+        for j, (r, wt) in enumerate(p):
+            rows[k, j], weights[k, j] = r, wt
+    return rows, weights, np.array([len(p) for p in pairs], dtype=np.int64)
 
 
 class PseudoInverse:

@@ -23,6 +23,8 @@ from typing import Any, Iterable, Protocol
 
 import numpy as np
 
+from autopilot.actuation_kernel import actuate
+from autopilot.allocation import PriorityAllocator
 from autopilot.control.base import SafeController
 from autopilot.guidance.guidance import Guidance
 from autopilot.observers.base import Estimate, Observer
@@ -64,26 +66,26 @@ class ThrusterLag:
         self.a = math.exp(-period / T) if T > 0 else 0.0
         self.w = T / period * (1.0 - self.a) if T > 0 else 0.0
         self._lo, self._hi = float(thrusters.f_min), float(thrusters.f_max)
-        self._f = [0.0] * thrusters.n
+        self._f = np.zeros(thrusters.n)          # moved on in place (also by Actuation.actuate)
 
     @property
     def f(self) -> np.ndarray:
         """The lag state: the thruster forces at the end of the last period (N)."""
-        return np.array(self._f)
+        return self._f.copy()
 
     @f.setter
     def f(self, value: np.ndarray) -> None:
-        self._f = [float(x) for x in np.asarray(value, dtype=float).reshape(-1)]
+        self._f = np.array(value, dtype=np.float64).reshape(-1)
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Thruster forces (mean over the coming period) for the command u held over it."""
         lo, hi, a, w = self._lo, self._hi, self.a, self.w
         mean, f = [], []
-        for x, fk in zip(u.tolist(), self._f):
+        for x, fk in zip(u.tolist(), self._f.tolist()):
             s = min(max(x, lo), hi)                 # np.clip: NaN stays NaN
             mean.append(s + (fk - s) * w)
             f.append(s + (fk - s) * a)
-        self._f = f
+        self._f[:] = f
         return np.array(mean, dtype=float)
 
 
@@ -99,6 +101,27 @@ class Actuation:
         thr = self.thrusters                   # constants of the per-tick path
         object.__setattr__(self, "_sat", thr.saturate)
         object.__setattr__(self, "_B", thr.B_T)
+        # thrusters with the priority allocation: a tick's actuation is one compiled call
+        fused = None
+        if not self.ideal and isinstance(self.allocate, PriorityAllocator):
+            fused = (*self.allocate.tables, float(thr.f_min), float(thr.f_max),
+                     np.ascontiguousarray(thr.B_T, dtype=np.float64))
+        object.__setattr__(self, "_fused", fused)
+
+    def actuate(self, tau: np.ndarray, lag: ThrusterLag | None) -> tuple[np.ndarray, np.ndarray,
+                                                                           np.ndarray, bool]:
+        """A tick's (command u, force the law is told, force the observers are told, ok): ``command``
+        (u zero when not all finite: ok False), then ``applied`` of u through ``lag``; in one
+        compiled call for thrusters with the priority allocation (``autopilot.actuation_kernel``)."""
+        fused = self._fused
+        if fused is not None and lag is not None:
+            return actuate(np.ascontiguousarray(tau, dtype=np.float64), *fused, lag._f, lag.a, lag.w)
+        u, applied_model = self.command(tau)
+        ok = math.isfinite(sum(u.tolist()))
+        if not ok:
+            u = self.zero()
+            applied_model = np.zeros(6)
+        return u, applied_model, self.applied(u, lag), ok
 
     def command(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(command sent, generalised force the thrusters can apply) for a law's tau.
@@ -175,14 +198,11 @@ class Autopilot:
             ref = desired = self.guidance.trajectory(t)       # the law rejects the bad state
         out = self.ctrl.step(t, eta, nu, desired, self.period)
         self.reference, self.last_output = (ref, desired), out
-        act = self.actuation
-        u, applied_model = act.command(out.tau)
-        if not math.isfinite(sum(u.tolist())):
+        u, applied_model, tau_obs, ok = self.actuation.actuate(out.tau, self._lag)
+        if not ok:
             self.n_bad_command += 1
-            u = act.zero()
-            applied_model = np.zeros(6)
         self.ctrl.applied(applied_model)
-        tau_obs = self._tau_applied = act.applied(u, self._lag)
+        self._tau_applied = tau_obs
         self.n_ticks += 1
         # the log row: the same columns on every row once a column has appeared
         th = out.extra.get("theta_hat")

@@ -97,8 +97,10 @@ def instrument(st: Stages) -> None:
         ap.guidance = Proxy(g, __call__=st.wrap("guidance", g.__call__))
         ap.ctrl = Proxy(ap.ctrl, step=st.wrap("law", ap.ctrl.step), applied=st.wrap("law", ap.ctrl.applied))
         act = ap.actuation
-        ap.actuation = Proxy(act, command=st.wrap("allocation", act.command),
-                             applied=st.wrap("lag", act.applied))
+        methods = dict(command=st.wrap("allocation", act.command), applied=st.wrap("lag", act.applied))
+        if hasattr(act, "actuate"):     # one call: the lag is in "allocation" (and "lag" is 0)
+            methods["actuate"] = st.wrap("allocation", act.actuate)
+        ap.actuation = Proxy(act, **methods)
         lg = ap.log
         ap.log = Proxy(lg, **{m: st.wrap("log row", getattr(lg, m))
                               for m in ("append", "append_row", "row") if hasattr(lg, m)})
@@ -230,6 +232,8 @@ def parts(root: Path) -> dict[str, float]:
     taus = [rng.normal(0, 30, 6) for _ in range(64)]
     out["Actuation.command (with allocation)"] = per_call(lambda: act.command(taus[j[0] % 64]))
     out["Actuation.applied (lag)"] = per_call(lambda: act.applied(us[j[0] % 64], lag))
+    if hasattr(act, "actuate"):
+        out["Actuation.actuate (allocation + lag)"] = per_call(lambda: act.actuate(taus[j[0] % 64], lag))
     rows = [dict(est_eta=rng.normal(size=6), est_nu=rng.normal(size=6), fixes_accepted=1,
                  fixes_rejected=0, t=0.02 * i, eta_d=rng.normal(size=6), ref_eta=rng.normal(size=6),
                  tau_cmd=rng.normal(size=6), u_cmd=rng.normal(size=4), tau_obs=rng.normal(size=6),

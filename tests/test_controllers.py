@@ -322,3 +322,19 @@ def test_safe_controller_replaces_non_finite_output():
     assert np.all(out.tau == 0) and sc.n_faults == 2 and "overflow" in sc.last_fault
     out = sc.step(0.0, np.array([np.nan] + [0.0] * 5), np.zeros(6), ref, 0.02)
     assert np.all(out.tau == 0) and sc.n_faults == 3
+
+
+class _Short:
+    actuated = [0, 2, 4, 5]
+
+    def step(self, t, eta, nu, ref, dt):
+        return ControlOutput(tau=np.ones(4))        # a plugin's mistake: 4 entries, not 6
+
+
+def test_safe_controller_refuses_an_output_of_the_wrong_shape():
+    """The allocation reads six entries: a law's tau of another shape is a counted fault and
+    zero force, never read past its end."""
+    sc = SafeController(_Short())
+    out = sc.step(0.0, np.zeros(6), np.zeros(6), fixed_ref(np.zeros(6))(0.0), 0.02)
+    assert out.tau.shape == (6,) and np.all(out.tau == 0)
+    assert sc.n_faults == 1 and sc.last_fault == "controller output of the wrong shape"

@@ -5,6 +5,7 @@ lists, and the lag, saturation and message types behave as before."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from pathlib import Path
 
@@ -172,6 +173,109 @@ def test_actuation_is_the_vector_form_bit_for_bit():
                 assert act.applied(u).tobytes() == (thr.B_T @ np.clip(u, thr.f_min, thr.f_max)).tobytes()
                 assert act.applied(u, lag).shape == (6,)
     assert Actuation(thr, True, None).command(np.ones(6))[0].tolist() == [1.0] * 6
+
+
+def _priority_before(alloc, tau: np.ndarray) -> np.ndarray:
+    """``PriorityAllocator.__call__`` as it was on Python floats, before the compiled kernel."""
+    P, want = alloc.pinv, tau.tolist()
+    f_hi, f_lo = [], []
+    for k in range(P.shape[0]):
+        a = 0.0
+        for c, r in enumerate(alloc.rows):
+            if alloc._hi[c] and P[k, c] != 0.0:
+                a += float(P[k, c]) * want[r]
+        b = 0.0
+        for c, r in enumerate(alloc.rows):
+            if alloc._lo[c] and P[k, c] != 0.0:
+                b += float(P[k, c]) * want[r]
+        f_hi.append(a)
+        f_lo.append(b)
+    f = [a + b for a, b in zip(f_hi, f_lo)]
+    if max(f) <= alloc.f_max and min(f) >= alloc.f_min:
+        return np.array(f)
+    s = 1.0
+    for a, b in zip(f_hi, f_lo):
+        if b > 1e-12:
+            s = min(s, (alloc.f_max - a) / b)
+        elif b < -1e-12:
+            s = min(s, (alloc.f_min - a) / b)
+    s = max(0.0, s)
+    return np.array([a + s * b for a, b in zip(f_hi, f_lo)])
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_actuation_in_one_call_is_the_python_allocation_and_the_vector_lag_bit_for_bit(compiled):
+    """``Actuation.actuate`` on thrusters (one compiled call: ``autopilot.actuation_kernel``,
+    and the same function interpreted) against the Python float allocation it replaced and the
+    vector formulas of the saturation, B_T products and the lag: every byte, over taus that fit,
+    that saturate (the translational part scaled down) and that are not finite (zero command,
+    counted by the autopilot), with each law's actuated set."""
+    from autopilot import actuation_kernel as ak
+    from autopilot.allocation import PriorityAllocator
+    from auv import jit
+    from auv.jit import interpreted
+    thr = _thrusters()
+    B, lo, hi = thr.B_T, thr.f_min, thr.f_max
+    rng = np.random.default_rng(11)
+    kernel = ak.actuate if compiled else interpreted(ak._actuate, _priority_forces=ak._priority_forces,
+                                                     _times_saturated=ak._times_saturated)
+    if compiled:                                 # compiled from the first call on (in this process)
+        Actuation(thr, False, PriorityAllocator(thr, [0, 2, 4, 5])).actuate(np.zeros(6), ThrusterLag(thr, 0.02))
+        PriorityAllocator(thr, [0, 2, 4, 5])(np.zeros(6))
+        ak.actuate.wait()
+        ak.priority_forces.wait()
+    n_scaled = n_bad = 0
+    for actuated in ([0, 2, 4, 5], [0, 4, 5], [0, 5]):
+        alloc = PriorityAllocator(thr, actuated)
+        act = Actuation(thr, False, alloc)
+        lag = ThrusterLag(thr, 0.02)
+        f = np.zeros(thr.n)
+        for k in range(400):
+            tau = rng.normal(0.0, [5.0, 60.0][k % 2], 6)
+            if k % 97 == 5:
+                tau[k % 6] = [np.inf, np.nan, 1e308][k % 3] * (1 if k % 2 else -1)
+            if k % 97 == 6:
+                tau[:] = 1e308                   # finite, but its allocation overflows
+            want = _priority_before(alloc, tau)
+            ok = math.isfinite(sum(want.tolist()))
+            u_ref = want if ok else np.zeros(thr.n)
+            applied_ref = B @ np.clip(u_ref, lo, hi) if ok else np.zeros(6)
+            s = np.clip(u_ref, lo, hi)
+            mean_ref = s + (f - s) * lag.w
+            f = s + (f - s) * lag.a
+            if compiled:
+                u, applied, tau_obs, got_ok = act.actuate(tau, lag)
+            else:
+                u, applied, tau_obs, got_ok = kernel(tau, *act._fused, lag._f, lag.a, lag.w)
+            assert got_ok == ok, (tau, want)
+            assert u.tobytes() == u_ref.tobytes(), (tau, u, u_ref)
+            assert applied.tobytes() == applied_ref.tobytes(), (tau, applied, applied_ref)
+            assert tau_obs.tobytes() == (B @ mean_ref).tobytes(), (tau, tau_obs)
+            assert lag.f.tobytes() == f.tobytes()
+            assert alloc(tau).tobytes() == want.tobytes()
+            n_bad += not ok
+            n_scaled += ok and (np.isclose(want.max(), hi) or np.isclose(want.min(), lo))   # a thruster at its limit
+    assert n_bad >= 12 and n_scaled >= 30, (n_bad, n_scaled)      # (measured: 21 and 38)
+    if compiled and jit.mode() != "python":
+        assert ak.actuate.fast is ak.actuate.disp and ak.priority_forces.fast is ak.priority_forces.disp
+
+
+def test_an_ideal_actuator_and_the_pseudo_inverse_keep_the_python_actuation():
+    """Without a lag (the ideal actuator) or without the priority allocation, ``actuate`` is
+    ``command`` then ``applied``: the same bytes."""
+    from autopilot.allocation import PriorityAllocator, PseudoInverse
+    thr = _thrusters()
+    rng = np.random.default_rng(12)
+    for act, lag in ((Actuation(thr, True, PriorityAllocator(thr, [0, 2, 4, 5])), None),
+                     (Actuation(thr, False, PseudoInverse(thr)), ThrusterLag(thr, 0.02)),
+                     (Actuation(thr, True, None), None)):
+        twin = ThrusterLag(thr, 0.02) if lag is not None else None
+        for _ in range(100):
+            tau = rng.normal(0.0, 40.0, 6)
+            u, applied, tau_obs, ok = act.actuate(tau, lag)
+            u_ref, applied_ref = act.command(tau)
+            assert ok and u.tobytes() == u_ref.tobytes() and applied.tobytes() == applied_ref.tobytes()
+            assert tau_obs.tobytes() == act.applied(u_ref, twin).tobytes()
 
 
 def _autopilot(name: str, over: dict, log) -> tuple[Autopilot, object]:

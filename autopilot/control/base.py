@@ -86,6 +86,8 @@ class SafeController:
             out = self.inner.step(t, eta, nu, ref, dt)
         except (FloatingPointError, ZeroDivisionError, OverflowError, np.linalg.LinAlgError, ValueError) as exc:
             return self._safe(f"{type(exc).__name__}: {exc}")
+        if getattr(out.tau, "shape", None) != _SIX:        # the allocation reads 6 entries
+            return self._safe("controller output of the wrong shape")
         if not math.isfinite(sum(out.tau.tolist())):
             return self._safe("non-finite controller output")
         return out

@@ -20,13 +20,13 @@ VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.
 
 PARTS = ("plant", "ekf", "autopilot", "backstepping")  # what ``--part`` names
 # s to compile each alone on a cold cache here (``--part P``, one at a time)
-COLD_S = {"plant": 8.3, "ekf": 7.2, "autopilot": 13.2, "backstepping": 5.7}
+COLD_S = {"plant": 8.3, "ekf": 7.2, "autopilot": 14.2, "backstepping": 5.7}
 
 
 def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> float:
     """Call each kernel of ``parts`` once and wait until its compiled form is in use; the
     seconds it took. "plant": the plant step and the INS sample; "ekf": the EKF's prediction
-    and updates; "autopilot": the other observers' and the PCH laws' kernels; "backstepping":
+    and updates; "autopilot": the other observers', the PCH laws' and the actuation's kernels; "backstepping":
     the backstepping law's step (a plain cached kernel: compiled where it is first called)."""
     t0 = time.perf_counter()
     unknown = set(parts) - set(PARTS)
@@ -85,7 +85,10 @@ def _ekf(m) -> list:
 
 
 def _autopilot(m) -> list:
+    from autopilot import actuation_kernel
+    from autopilot.allocation import PriorityAllocator
     from autopilot.control import pch_kernel, underactuated_kernel
+    from autopilot.core import Actuation, ThrusterLag
     from autopilot.control.pch import PCHController, PCHGains
     from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
     from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
@@ -99,14 +102,21 @@ def _autopilot(m) -> list:
     pch = PCHController(m, PCHGains(np.ones(6), np.ones(6)))
     thesis = UnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
 
+    thr = m.params.thrusters
+    alloc = PriorityAllocator(thr, [0, 2, 4, 5])
+    act, lag = Actuation(thr, False, alloc), ThrusterLag(thr, 0.02)
+
     def each_once() -> None:
+        act.actuate(z, lag)
+        alloc(z)
         PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
         FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
         LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
         law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
-    return _call_wait_call(each_once, [predict.pch_advance, predict.fused_tick,
+    return _call_wait_call(each_once, [actuation_kernel.actuate, actuation_kernel.priority_forces,
+                                       predict.pch_advance, predict.fused_tick,
                                        predict.lyapunov_advance, underactuated_kernel.bounded_step,
                                        underactuated_kernel.thesis_step, pch_kernel.pch_step])
 

@@ -1,0 +1,123 @@
+"""A control tick's actuation on thrusters with a lag as one compiled call: the priority
+allocation (``autopilot.allocation.PriorityAllocator``), the finiteness check of the command,
+the saturation and B_T products the law and the observers are told (``autopilot.core``), and
+the thrusters' first-order lag (``ThrusterLag``).
+
+Written operation for operation as the Python float code it replaced: each sum starts at 0.0
+and adds the products in column order (what ``B_T @ f`` gives for MARES' B_T, last bits and
+signed zeros included), and the comparisons are written as CPython's ``min``/``max`` and numpy's
+``minimum``/``maximum`` make them (a NaN stays NaN through the saturation; a NaN candidate never
+wins a ``min``). ``tests/test_core_speed.py`` checks it against the vector formulas bit for bit,
+compiled and interpreted.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from auv.jit import BackgroundKernel
+
+
+@njit(cache=True, error_model="numpy")
+def _priority_forces(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max):
+    """Thruster forces for ``tau`` with attitude priority (``PriorityAllocator``): per thruster
+    k, f_hi = sum of w_hi[k, j] tau[rows_hi[k, j]] over its n_hi[k] attitude terms and f_lo the
+    same over its translational terms; f = f_hi + f_lo when every thruster fits in
+    [f_min, f_max], else f_hi + s f_lo with the largest s in [0, 1] that fits."""
+    n = n_hi.shape[0]
+    a = np.empty(n)
+    b = np.empty(n)
+    f = np.empty(n)
+    for k in range(n):
+        x = 0.0
+        for j in range(n_hi[k]):
+            x += w_hi[k, j] * tau[rows_hi[k, j]]
+        y = 0.0
+        for j in range(n_lo[k]):
+            y += w_lo[k, j] * tau[rows_lo[k, j]]
+        a[k], b[k] = x, y
+        f[k] = x + y
+    hi, lo = f[0], f[0]                          # CPython's max(f) and min(f): the first extreme
+    for k in range(1, n):
+        if f[k] > hi:
+            hi = f[k]
+        if f[k] < lo:
+            lo = f[k]
+    if hi <= f_max and lo >= f_min:
+        return f
+    s = 1.0
+    for k in range(n):
+        if b[k] > 1e-12:
+            c = (f_max - a[k]) / b[k]
+            if c < s:                            # min(s, c)
+                s = c
+        elif b[k] < -1e-12:
+            c = (f_min - a[k]) / b[k]
+            if c < s:
+                s = c
+    if not s > 0.0:                              # max(0.0, s)
+        s = 0.0
+    for k in range(n):
+        f[k] = a[k] + s * b[k]
+    return f
+
+
+@njit(cache=True, error_model="numpy")
+def _times_saturated(B, f, f_min, f_max, saturate):
+    """B_T f (6,), of f clipped to [f_min, f_max] when ``saturate`` (as ``ThrusterGeometry.
+    saturate``: a NaN stays NaN): each row a sum from 0.0 in column order."""
+    n = f.shape[0]
+    s = np.empty(n)
+    for k in range(n):
+        x = f[k]
+        if saturate:
+            if x < f_min:                        # np.maximum(x, f_min)
+                x = f_min
+            if x > f_max:                        # np.minimum(x, f_max)
+                x = f_max
+        s[k] = x
+    out = np.empty(6)
+    for i in range(6):
+        acc = 0.0
+        for k in range(n):
+            acc += B[i, k] * s[k]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _actuate(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max, B, lag_f, a, w):
+    """(u, applied, tau_obs, ok) of one tick on thrusters with a lag, ``lag_f`` moved on in place:
+    u = the allocated thruster forces (zero when not all finite: ok False); applied = B_T sat(u),
+    the force the law is told; tau_obs = B_T (the lag's mean force over the period), what the
+    observers are told: per thruster s = sat(u_k), mean = s + (f_k - s) w, f_k <- s + (f_k - s) a
+    (``ThrusterLag``)."""
+    u = _priority_forces(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max)
+    n = u.shape[0]
+    total = 0.0
+    for k in range(n):
+        total += u[k]
+    ok = math.isfinite(total)                    # math.isfinite(sum(u.tolist()))
+    if not ok:
+        u = np.zeros(n)
+        applied = np.zeros(6)
+    else:
+        applied = _times_saturated(B, u, f_min, f_max, True)
+    mean = np.empty(n)
+    for k in range(n):
+        s = u[k]
+        if f_min > s:                            # min(max(x, lo), hi)
+            s = f_min
+        if f_max < s:
+            s = f_max
+        fk = lag_f[k]
+        mean[k] = s + (fk - s) * w
+        lag_f[k] = s + (fk - s) * a
+    return u, applied, _times_saturated(B, mean, f_min, f_max, False), ok
+
+
+priority_forces = BackgroundKernel(_priority_forces, __name__)
+actuate = BackgroundKernel(_actuate, __name__, _priority_forces=_priority_forces,
+                           _times_saturated=_times_saturated)
