@@ -9,17 +9,12 @@ the part that ran.
 """
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from rich.console import Console
 from rich.table import Table
 
-from auv.record.reader import RunData, read_run
+from auv.record.reader import RunData
 from plant_sim.simulate import SimResult
 
 from .closed_loop import ClosedLoopResult

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auv.vehicle.config import ConfigError, Section, load_yaml, merge
+from auv.vehicle.config import Section, load_yaml, merge
 from auv.vehicle.model import VehicleParams, load_vehicle
 
 from .actuators import ACTUATORS
