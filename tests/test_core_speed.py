@@ -260,6 +260,26 @@ def test_the_actuation_in_one_call_is_the_python_allocation_and_the_vector_lag_b
         assert ak.actuate.fast is ak.actuate.disp and ak.priority_forces.fast is ak.priority_forces.disp
 
 
+def test_a_read_only_or_float32_tau_is_actuated_without_a_new_compile():
+    """A plugin law's tau that is read-only, float32 or strided is copied to the kernels' one
+    array type: the same forces, and no second signature for numba to compile mid-run."""
+    from autopilot import actuation_kernel as ak
+    from autopilot.allocation import PriorityAllocator
+    thr = _thrusters()
+    act = Actuation(thr, False, PriorityAllocator(thr, [0, 2, 4, 5]))
+    tau = np.array([30.0, 0.0, -8.0, 0.0, 2.0, 1.5])
+    ref = act.actuate(tau.copy(), ThrusterLag(thr, 0.02))
+    ro = tau.copy()
+    ro.flags.writeable = False
+    wide = np.zeros(12)
+    wide[::2] = tau
+    n_sigs = len(ak._actuate.signatures)
+    for t in (ro, tau.astype(np.float32).astype(np.float64), wide[::2]):
+        out = act.actuate(t, ThrusterLag(thr, 0.02))
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(out[:3], ref[:3])) and out[3] == ref[3]
+    assert len(ak._actuate.signatures) == n_sigs
+
+
 def test_an_ideal_actuator_and_the_pseudo_inverse_keep_the_python_actuation():
     """Without a lag (the ideal actuator) or without the priority allocation, ``actuate`` is
     ``command`` then ``applied``: the same bytes."""
