@@ -13,6 +13,8 @@ import numpy as np
 
 from auv.vehicle.thrusters import ThrusterGeometry
 
+from auv.jit import as_kernel_array
+
 from .actuation_kernel import priority_forces
 
 
@@ -48,16 +50,8 @@ class PriorityAllocator:
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """Thruster forces (n_thr,) for the requested generalised force (6,)."""
-        return priority_forces(kernel_array(tau), *self.tables, self.f_min, self.f_max)
+        return priority_forces(as_kernel_array(tau), *self.tables, self.f_min, self.f_max)
 
-
-def kernel_array(a) -> np.ndarray:
-    """``a`` as the one array type the compiled kernels are called with (float64, contiguous,
-    writeable): the same object when it is one already, else a copy. A read-only or float32
-    tau from a plugin law would otherwise be a new signature for numba to compile mid-run."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
-        return a
-    return np.array(a, dtype=np.float64)
 
 
 def _tables(pairs: list[list[tuple[int, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

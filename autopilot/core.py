@@ -24,10 +24,11 @@ from typing import Any, Iterable, Protocol
 import numpy as np
 
 from autopilot.actuation_kernel import actuate
-from autopilot.allocation import PriorityAllocator, kernel_array
+from autopilot.allocation import PriorityAllocator
 from autopilot.control.base import SafeController
 from autopilot.guidance.guidance import Guidance
 from autopilot.observers.base import Estimate, Observer
+from auv.jit import as_kernel_array
 from auv.vehicle.messages import SensorSample
 from auv.vehicle.thrusters import ThrusterGeometry
 
@@ -115,7 +116,7 @@ class Actuation:
         compiled call for thrusters with the priority allocation (``autopilot.actuation_kernel``)."""
         fused = self._fused
         if fused is not None and lag is not None:
-            return actuate(kernel_array(tau), *fused, lag._f, lag.a, lag.w)
+            return actuate(as_kernel_array(tau), *fused, lag._f, lag.a, lag.w)
         u, applied_model = self.command(tau)
         ok = math.isfinite(sum(u.tolist()))
         if not ok:

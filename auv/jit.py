@@ -84,6 +84,17 @@ def preload_blas_probe() -> bool:
 preload_blas_probe()
 
 
+def as_kernel_array(a: Any) -> np.ndarray:
+    """``a`` as the one array type the kernels are compiled for (float64, C-contiguous,
+    writeable): ``a`` itself when it is one, else a float64 copy. numba compiles a new signature
+    for a read-only or float32 array (a second or more, in the calling thread: a stall in the
+    middle of a run, ``tests/test_control_speed.py``); the stack's own arrays are all of this
+    type, a plugin's may not be (a sample's arrays are read-only)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=np.float64)
+
+
 def mode() -> str:
     m = os.environ.get("AUV_JIT", "background")
     if m not in MODES:

@@ -94,6 +94,44 @@ def test_outputs_are_fresh_each_tick_and_not_mutated_later():
         assert len({id(o.tau) for o, _, _ in kept}) == len(kept)
 
 
+def test_read_only_or_float32_inputs_give_the_same_outputs_and_no_new_compile():
+    """A plugin observer's or guidance's arrays may be read-only (a sample's arrays are) or
+    float32: numba would compile a new signature for them in the middle of a run (about a
+    second, measured for the bounded law, in the calling thread). Every law steps on them as on
+    its own float64 arrays: the same outputs, no signature added to any kernel."""
+    from auv.jit import BackgroundKernel
+    from autopilot.control import _kernels, pch_kernel, underactuated_kernel
+    m = control_replay._model()
+    inputs = control_replay.controller_inputs(3)
+
+    def frozen(a, k):
+        b = np.array(a, dtype=np.float32).astype(np.float64) if k == 1 else np.array(a, dtype=float)
+        if k == 0:
+            b.flags.writeable = False
+        return b
+
+    kernels = [k.disp if isinstance(k, BackgroundKernel) else k for k in
+               (pch_kernel.pch_step, underactuated_kernel.bounded_step, underactuated_kernel.thesis_step,
+                _kernels.backstepping_step)]
+    for name in control_replay.controllers(m):
+        plain, odd = control_replay.controllers(m)[name], control_replay.controllers(m)[name]
+        for (t, eta, nu, e_d, v_d, a_d, j_d) in inputs:        # warm: the signatures they use
+            out = plain.step(t, eta, nu, Reference(e_d, v_d, a_d, j_d), 0.02)
+            plain.applied(np.clip(out.tau, -80, 80))
+        plain = control_replay.controllers(m)[name]
+        before = [len(k.signatures) for k in kernels]
+        for k in (0, 1):
+            for (t, eta, nu, e_d, v_d, a_d, j_d) in inputs:
+                args = [frozen(a, k) for a in (eta, nu, e_d, v_d, a_d, j_d)]
+                want = plain.step(t, *[frozen(a, 2) for a in args[:2]],
+                                  Reference(*[frozen(a, 2) for a in args[2:]]), 0.02)
+                got = odd.step(t, args[0], args[1], Reference(*args[2:]), 0.02)
+                assert got.tau.tobytes() == want.tau.tobytes(), name
+                plain.applied(np.clip(want.tau, -80, 80))
+                odd.applied(np.clip(got.tau, -80, 80))
+        assert [len(k.signatures) for k in kernels] == before, (name, before)
+
+
 def test_guidance_references_are_fresh_each_tick():
     from autopilot.guidance.guidance import HeadingFilter, LOSGuidance, Pacing
     from autopilot.guidance.los import LineOfSight

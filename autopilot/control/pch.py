@@ -31,6 +31,7 @@ import numpy as np
 
 from autopilot.guidance.trajectories import Reference
 from auv.vehicle.kinematics import wrap_angle
+from auv.jit import as_kernel_array
 from auv.vehicle.model import VehicleModel
 
 from . import pch_kernel
@@ -93,11 +94,11 @@ class PCHController:
              dt: float) -> ControlOutput:
         """One step: one call of the compiled ``pch_kernel.pch_step`` (the equations of the
         module docstring)."""
-        f64 = np.ascontiguousarray
+        f64 = as_kernel_array
         o = np.empty(7)
         th = self.theta_hat.copy() if self._adaptive else self.theta_hat
-        pch_kernel.pch_step(f64(eta, dtype=float), f64(nu, dtype=float), f64(ref.eta, dtype=float),
-                            f64(ref.eta_dot, dtype=float), f64(ref.eta_ddot, dtype=float), th, float(dt),
+        pch_kernel.pch_step(f64(eta), f64(nu), f64(ref.eta),
+                            f64(ref.eta_dot), f64(ref.eta_ddot), th, float(dt),
                             self._c, o)
         extra = {}
         if self._adaptive:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
+from auv.jit import as_kernel_array
 from auv.vehicle.model import VehicleModel
 
 from . import underactuated_kernel
@@ -74,9 +75,9 @@ class UnderactuatedPCH:
         """``ref.eta`` is the desired pose with the LOS attitude (guidance.LOSGuidance). One call
         of the compiled ``underactuated_kernel.thesis_step``."""
         o = np.empty(7)
-        f64 = np.ascontiguousarray
-        underactuated_kernel.thesis_step(f64(eta, dtype=float), f64(nu, dtype=float),
-                                         f64(ref.eta, dtype=float), self._c, o)
+        f64 = as_kernel_array
+        underactuated_kernel.thesis_step(f64(eta), f64(nu),
+                                         f64(ref.eta), self._c, o)
         return ControlOutput(tau=o[:6], H_s=float(o[6]), eta_d=ref.eta)
 
     def set_stiffness(self, q_pos: float, q_ang: float) -> None:

@@ -51,6 +51,7 @@ from math import tanh
 import numpy as np
 
 from autopilot.guidance.trajectories import Reference
+from auv.jit import as_kernel_array
 from auv.vehicle.model import VehicleModel
 
 from . import underactuated_kernel
@@ -169,8 +170,8 @@ class BoundedUnderactuatedPCH:
         """One step: one call of the compiled ``underactuated_kernel.bounded_step`` (eq 5.15 with the
         bounded potential, the governors, H_s)."""
         o = np.empty(9)
-        underactuated_kernel.bounded_step(np.ascontiguousarray(eta, dtype=float), np.ascontiguousarray(nu, dtype=float),
-                                    np.ascontiguousarray(ref.eta, dtype=float), self._kc, o)
+        underactuated_kernel.bounded_step(as_kernel_array(eta), as_kernel_array(nu), as_kernel_array(ref.eta),
+                                          self._kc, o)
         H_s, u_ok, r_ok = o[6:].tolist()
         self.u_ok, self.r_ok = u_ok, r_ok
         return ControlOutput(tau=o[:6], H_s=H_s, eta_d=ref.eta, extra={"u_ok": u_ok, "r_ok": r_ok})
