@@ -90,9 +90,12 @@ def as_kernel_array(a: Any) -> np.ndarray:
     for a read-only or float32 array (a second or more, in the calling thread: a stall in the
     middle of a run, ``tests/test_control_speed.py``); the stack's own arrays are all of this
     type, a plugin's may not be (a sample's arrays are read-only)."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
-        return a
+    if type(a) is np.ndarray and a.dtype is _F64 and a.flags.carray:    # carray: C-contiguous,
+        return a                                                          # aligned, writeable
     return np.array(a, dtype=np.float64)
+
+
+_F64 = np.dtype(np.float64)
 
 
 def mode() -> str:

@@ -194,8 +194,10 @@ class Plant:
                 "tau": Y[:, nx + 3:nx + 9], "b": Y[:, nx + 9:nx + 9 + nb]}
 
     def times(self, m: int) -> np.ndarray:
-        """The plant times after each of the last m steps (as ``t`` was after each)."""
-        return self._t0 + np.arange(self._k - m + 1, self._k + 1) * self.dt
+        """The plant times after each of the last m steps (as ``t`` was after each): t0 + k dt,
+        on floats (the same operations as on ``np.arange``, without its three array calls)."""
+        t0, dt = self._t0, self.dt
+        return np.array([t0 + k * dt for k in range(self._k - m + 1, self._k + 1)])
 
     def steps_until(self, t_next: float, tol: float = 1e-9) -> int:
         """Steps from now until the first plant time t_k with t_k + tol >= t_next (at least
