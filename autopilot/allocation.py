@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from auv.vehicle.thrusters import ThrusterGeometry
-
 from auv.jit import as_kernel_array
+from auv.vehicle.thrusters import ThrusterGeometry
 
 from .actuation_kernel import priority_forces
 
@@ -51,7 +50,6 @@ class PriorityAllocator:
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """Thruster forces (n_thr,) for the requested generalised force (6,)."""
         return priority_forces(as_kernel_array(tau), *self.tables, self.f_min, self.f_max)
-
 
 
 def _tables(pairs: list[list[tuple[int, float]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -106,7 +106,7 @@ class Actuation:
         fused = None
         if not self.ideal and isinstance(self.allocate, PriorityAllocator):
             fused = (*self.allocate.tables, float(thr.f_min), float(thr.f_max),
-                     np.ascontiguousarray(thr.B_T, dtype=np.float64))
+                     np.array(thr.B_T, dtype=np.float64))       # (B_T itself is read-only)
         object.__setattr__(self, "_fused", fused)
 
     def actuate(self, tau: np.ndarray, lag: ThrusterLag | None) -> tuple[np.ndarray, np.ndarray,

@@ -87,9 +87,9 @@ preload_blas_probe()
 def as_kernel_array(a: Any) -> np.ndarray:
     """``a`` as the one array type the kernels are compiled for (float64, C-contiguous,
     writeable): ``a`` itself when it is one, else a float64 copy. numba compiles a new signature
-    for a read-only or float32 array (a second or more, in the calling thread: a stall in the
-    middle of a run, ``tests/test_control_speed.py``); the stack's own arrays are all of this
-    type, a plugin's may not be (a sample's arrays are read-only)."""
+    for a read-only or float32 array, in the calling thread: a stall of a second or more in the
+    middle of a run (``tests/test_control_speed.py``). The stack's own arrays are all of this
+    type; a plugin's may not be (a sample's arrays are read-only)."""
     if type(a) is np.ndarray and a.dtype is _F64 and a.flags.carray:    # carray: C-contiguous,
         return a                                                          # aligned, writeable
     return np.array(a, dtype=np.float64)
