@@ -55,7 +55,7 @@ def simulate(plant: Plant, duration: float, command: Command,
              sensors: dict[str, PeriodicSensor] | None = None, control_dt: float | None = None,
              progress: Callable[[float], None] | None = None,
              on_samples: Callable[[list[SensorSample]], None] | None = None,
-             events: EventSchedule | list | None = None) -> SimResult:
+             events: EventSchedule | list | None = None, command_truth: bool = True) -> SimResult:
     """Run the plant for ``duration`` seconds from its current state.
 
     ``command`` is a constant command array or ``f(t, truth) -> u``; it is evaluated every
@@ -67,6 +67,8 @@ def simulate(plant: Plant, duration: float, command: Command,
     first step and after every step, before the sensors are polled (the plant process does
     the same, so a lockstep run with events is this computation); the transitions applied are
     in the schedule's ``log`` (pass an EventSchedule to read it). None (or no events) is the run without events, bit for bit.
+    ``command_truth=False``: ``command`` is called with None for the truth (a command that does
+    not read it, an output-feedback autopilot: the truth is not made for it).
     """
     sensors = sensors or {}
     events = as_schedule(events)
@@ -95,7 +97,7 @@ def simulate(plant: Plant, duration: float, command: Command,
     k = 0
     while k < n:
         if const is None and k % every == 0:
-            u = np.asarray(command(plant.t, plant.state), dtype=float)
+            u = np.asarray(command(plant.t, plant.state if command_truth else None), dtype=float)
         # the steps up to the next command, sensor sample or plant event, in one call: the
         # sensors are polled and the events applied after each step, and before that step
         # they would have had nothing to do

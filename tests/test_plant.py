@@ -163,3 +163,22 @@ def test_plant_current_bias_is_seeded_and_clamped(mares):
     assert np.abs(runs[0].b[:, :3]).max() == pytest.approx(1.0)
     assert np.all(runs[0].b[:, 3:] == 0)
     assert np.abs(runs[0].position[-1, :2]).max() > 0.1      # the bias pushed the vehicle
+
+
+def test_a_command_that_does_not_read_the_truth_gets_none_and_the_same_run(mares):
+    """``command_truth=False`` (the in-process output-feedback autopilot): the command is given
+    None instead of a truth made for nothing, and the run is the same, bit for bit."""
+    seen = {True: [], False: []}
+    runs = {}
+    for flag in (True, False):
+        plant = Plant(mares, dt=0.005)
+        plant.reset(position=(0.0, 0.0, 5.0))
+
+        def command(t, truth, flag=flag):
+            seen[flag].append(truth)
+            return np.array([20.0, 20.0, 2.0 * np.sin(t), -2.0 * np.sin(t)])
+        runs[flag] = simulate(plant, 4.0, command, control_dt=0.02, command_truth=flag)
+    assert len(seen[True]) == len(seen[False]) == 200
+    assert all(s is None for s in seen[False]) and all(s is not None for s in seen[True])
+    for name in ("t", "position", "quaternion", "nu", "thrust", "tau", "u", "b"):
+        assert getattr(runs[True], name).tobytes() == getattr(runs[False], name).tobytes(), name

@@ -52,7 +52,7 @@ def run_closed_loop(sc: Scenario, progress: Callable[[float], None] | None = Non
     bat_log: dict[str, list[float]] = {"battery_voltage": [], "battery_current": [],
                                        "battery_remaining": []}
 
-    def command(t: float, truth: PlantState) -> np.ndarray:
+    def command(t: float, truth: PlantState | None) -> np.ndarray:
         if bat is not None:                 # one row per tick, as the autopilot's log
             bat_log["battery_voltage"].append(bat.voltage)
             bat_log["battery_current"].append(bat.current)
@@ -61,7 +61,7 @@ def run_closed_loop(sc: Scenario, progress: Callable[[float], None] | None = Non
 
     sim = simulate(plant, sc.duration if duration is None else duration, command, sensors,
                    control_dt=1.0 / sc.control_rate, progress=progress, on_samples=ap.feed,
-                   events=events)
+                   events=events, command_truth=truth_feedback)
     c = ap.counters()
     arrays = log.arrays()
     if bat is not None:
