@@ -65,24 +65,29 @@ def _priority_forces(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max
 
 
 @njit(cache=True, error_model="numpy")
-def _times_saturated(B, f, f_min, f_max, saturate):
-    """B_T f (6,), of f clipped to [f_min, f_max] when ``saturate`` (as ``ThrusterGeometry.
-    saturate``: a NaN stays NaN): each row a sum from 0.0 in column order."""
+def _saturated(f, f_min, f_max):
+    """f clipped to [f_min, f_max], as ``ThrusterGeometry.saturate`` (np.maximum then
+    np.minimum) and ``ThrusterLag`` (min(max(x, lo), hi)) make it: a NaN stays NaN."""
     n = f.shape[0]
     s = np.empty(n)
     for k in range(n):
         x = f[k]
-        if saturate:
-            if x < f_min:                        # np.maximum(x, f_min)
-                x = f_min
-            if x > f_max:                        # np.minimum(x, f_max)
-                x = f_max
+        if x < f_min:
+            x = f_min
+        if x > f_max:
+            x = f_max
         s[k] = x
+    return s
+
+
+@njit(cache=True, error_model="numpy")
+def _times(B, f):
+    """B_T f (6,): each row a sum from 0.0 in column order."""
     out = np.empty(6)
     for i in range(6):
         acc = 0.0
-        for k in range(n):
-            acc += B[i, k] * s[k]
+        for k in range(f.shape[0]):
+            acc += B[i, k] * f[k]
         out[i] = acc
     return out
 
@@ -90,10 +95,10 @@ def _times_saturated(B, f, f_min, f_max, saturate):
 @njit(cache=True, error_model="numpy")
 def _actuate(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max, B, lag_f, a, w):
     """(u, applied, tau_obs, ok) of one tick on thrusters with a lag, ``lag_f`` moved on in place:
-    u = the allocated thruster forces (zero when not all finite: ok False); applied = B_T sat(u),
-    the force the law is told; tau_obs = B_T (the lag's mean force over the period), what the
-    observers are told: per thruster s = sat(u_k), mean = s + (f_k - s) w, f_k <- s + (f_k - s) a
-    (``ThrusterLag``)."""
+    u = the allocated thruster forces (zero when not all finite: ok False); s = sat(u);
+    applied = B_T s, the force the law is told; tau_obs = B_T (the lag's mean force over the
+    period), what the observers are told: per thruster mean = s + (f_k - s) w,
+    f_k <- s + (f_k - s) a (``ThrusterLag``)."""
     u = _priority_forces(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max)
     n = u.shape[0]
     total = 0.0
@@ -102,22 +107,16 @@ def _actuate(tau, rows_hi, w_hi, n_hi, rows_lo, w_lo, n_lo, f_min, f_max, B, lag
     ok = math.isfinite(total)                    # math.isfinite(sum(u.tolist()))
     if not ok:
         u = np.zeros(n)
-        applied = np.zeros(6)
-    else:
-        applied = _times_saturated(B, u, f_min, f_max, True)
+    s = _saturated(u, f_min, f_max)
+    applied = _times(B, s) if ok else np.zeros(6)
     mean = np.empty(n)
     for k in range(n):
-        s = u[k]
-        if f_min > s:                            # min(max(x, lo), hi)
-            s = f_min
-        if f_max < s:
-            s = f_max
         fk = lag_f[k]
-        mean[k] = s + (fk - s) * w
-        lag_f[k] = s + (fk - s) * a
-    return u, applied, _times_saturated(B, mean, f_min, f_max, False), ok
+        mean[k] = s[k] + (fk - s[k]) * w
+        lag_f[k] = s[k] + (fk - s[k]) * a
+    return u, applied, _times(B, mean), ok
 
 
 priority_forces = BackgroundKernel(_priority_forces, __name__)
 actuate = BackgroundKernel(_actuate, __name__, _priority_forces=_priority_forces,
-                           _times_saturated=_times_saturated)
+                           _saturated=_saturated, _times=_times)

@@ -105,7 +105,8 @@ class Actuation:
         # thrusters with the priority allocation: a tick's actuation is one compiled call
         fused = None
         if not self.ideal and isinstance(self.allocate, PriorityAllocator):
-            fused = (*self.allocate.tables, float(thr.f_min), float(thr.f_max),
+            al = self.allocate
+            fused = (*al.tables, al.f_min, al.f_max,
                      np.array(thr.B_T, dtype=np.float64))       # (B_T itself is read-only)
         object.__setattr__(self, "_fused", fused)
 

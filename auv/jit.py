@@ -84,6 +84,9 @@ def preload_blas_probe() -> bool:
 preload_blas_probe()
 
 
+_F64 = np.dtype(np.float64)
+
+
 def as_kernel_array(a: Any) -> np.ndarray:
     """``a`` as the one array type the kernels are compiled for (float64, C-contiguous,
     writeable): ``a`` itself when it is one, else a float64 copy. numba compiles a new signature
@@ -94,8 +97,6 @@ def as_kernel_array(a: Any) -> np.ndarray:
         return a                                                          # aligned, writeable
     return np.array(a, dtype=np.float64)
 
-
-_F64 = np.dtype(np.float64)
 
 
 def mode() -> str:

@@ -218,7 +218,7 @@ def test_the_actuation_in_one_call_is_the_python_allocation_and_the_vector_lag_b
     B, lo, hi = thr.B_T, thr.f_min, thr.f_max
     rng = np.random.default_rng(11)
     kernel = ak.actuate if compiled else interpreted(ak._actuate, _priority_forces=ak._priority_forces,
-                                                     _times_saturated=ak._times_saturated)
+                                                     _saturated=ak._saturated, _times=ak._times)
     if compiled:                                 # compiled from the first call on (in this process)
         Actuation(thr, False, PriorityAllocator(thr, [0, 2, 4, 5])).actuate(np.zeros(6), ThrusterLag(thr, 0.02))
         PriorityAllocator(thr, [0, 2, 4, 5])(np.zeros(6))
