@@ -109,16 +109,26 @@ def test_the_autopilot_process_flies_a_mission_uploaded_over_mavlink(vehicle):
         assert time.monotonic() < deadline, "arming refused for 30 s"
         time.sleep(0.5)
         conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    got = set()
+    # the position at 50 Hz of wall time: lockstep runs tens of times faster than real time,
+    # and at the default 5 Hz the vehicle moves metres between two reports
+    assert command(conn, ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                   20_000) == ML.MAV_RESULT_ACCEPTED
+    got, pos = set(), None
     deadline = time.monotonic() + 120
     while got != {0, 1} and time.monotonic() < deadline:
         conn.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        m = conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5)
-        if m is not None:
+        m = conn.recv_match(type=["MISSION_ITEM_REACHED", "LOCAL_POSITION_NED"], blocking=True,
+                            timeout=0.5)
+        if m is None:
+            continue
+        if m.get_type() == "LOCAL_POSITION_NED":
+            pos = m                                   # the last report before the item reached
+        else:
             got.add(m.seq)
     assert got == {0, 1}, got
-    pos = wait(conn, "LOCAL_POSITION_NED", timeout=5)
-    assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5   # reached there (it then heads home)
+    # where it was when it said the last item was reached (it then heads home)
+    assert pos is not None
+    assert np.hypot(pos.x - 20.0, pos.y - 20.0) < 6.0 and abs(pos.z - 8.0) < 1.5, (pos.x, pos.y, pos.z)
 
 
 def test_ground_station_parameters_reach_the_law_and_the_observer_at_the_next_tick():
