@@ -182,11 +182,15 @@ def test_the_warm_step_refuses_an_unknown_part_and_shares_the_parts_over_its_job
     with pytest.raises(SystemExit):
         warm.main(["--jobs", "0"])
     assert "--jobs must be >= 1" in capsys.readouterr().err
-    # the parts go longest first to the least loaded job: the plant's kernel and the EKF's
-    # beside the other observers', the PCH laws' and backstepping's
-    assert warm.share(warm.PARTS, 2) == [["autopilot", "backstepping"], ["plant", "ekf"]]
-    assert warm.share(warm.PARTS, 5) == [["autopilot"], ["plant"], ["ekf"], ["backstepping"]]
+    # the split whose longest job is shortest: the plant's, the EKF's and the Lyapunov
+    # observer's kernels (13.0 s) beside the PCH observers', the laws' and backstepping's (12.9)
+    jobs = warm.share(warm.PARTS, 2)
+    assert jobs == [["plant", "ekf", "lyapunov"], ["observers", "laws", "backstepping"]]
+    assert max(sum(warm.COLD_S[q] for q in j) for j in jobs) < 0.51 * sum(warm.COLD_S.values())
+    assert sorted(q for j in warm.share(warm.PARTS, 3) for q in j) == sorted(warm.PARTS)
+    assert sorted(warm.share(warm.PARTS, 8)) == sorted([q] for q in warm.PARTS)   # one each
     assert warm.share(("ekf",), 2) == [["ekf"]]
+    assert warm.share(("laws", "plant"), 2) == [["laws"], ["plant"]]
     assert warm.main(["--jobs", "2"]) == 0                         # the cache is warm here
     assert "kernels ready" in capsys.readouterr().out
 

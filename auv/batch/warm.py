@@ -8,6 +8,7 @@ each kernel runs interpreted while a child compiles it (``auv/jit.py``)."""
 from __future__ import annotations
 
 import argparse
+import itertools
 import subprocess
 import sys
 import time
@@ -18,23 +19,29 @@ import numpy as np
 VEHICLE = Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "mares.yaml"
 
 
-PARTS = ("plant", "ekf", "autopilot", "backstepping")  # what ``--part`` names
-# s to compile each alone on a cold cache here (``--part P``, one at a time)
-COLD_S = {"plant": 8.3, "ekf": 7.2, "autopilot": 14.2, "backstepping": 5.7}
+PARTS = ("plant", "ekf", "observers", "lyapunov", "laws", "backstepping")  # what ``--part`` names
+# s to compile each on a cold cache here: ``--part P`` alone, less the 1.3 s of a process's
+# start (imports, numba's first kernel) that a job pays once for all its parts
+COLD_S = {"plant": 5.3, "ekf": 4.7, "observers": 2.8, "lyapunov": 3.0, "laws": 5.7,
+          "backstepping": 4.4}
 
 
 def compile_kernels(vehicle: Path = VEHICLE, parts: tuple[str, ...] = PARTS) -> float:
     """Call each kernel of ``parts`` once and wait until its compiled form is in use; the
     seconds it took. "plant": the plant step and the INS sample; "ekf": the EKF's prediction
-    and updates; "autopilot": the other observers', the PCH laws' and the actuation's kernels; "backstepping":
-    the backstepping law's step (a plain cached kernel: compiled where it is first called)."""
+    and updates; "observers": the PCH and fused observers' predictions; "lyapunov": the
+    Lyapunov observer's; "laws": the underactuated laws' (bounded and thesis forms), the
+    chapter 4 PCH law's and the actuation's; "backstepping": the backstepping law's step (a
+    plain cached kernel: compiled where it is first called). Six parts, so that two jobs
+    (``share``) can take nearly half each."""
     t0 = time.perf_counter()
     unknown = set(parts) - set(PARTS)
     if unknown:
         raise ValueError(f"unknown part(s) {sorted(unknown)}: expected {', '.join(PARTS)}")
     from auv.vehicle.model import VehicleModel, load_vehicle
     m = VehicleModel(load_vehicle(vehicle))
-    warm = {"plant": _plant, "ekf": _ekf, "autopilot": _autopilot, "backstepping": _backstepping}
+    warm = {"plant": _plant, "ekf": _ekf, "observers": _pch_observers, "lyapunov": _lyapunov, "laws": _laws,
+            "backstepping": _backstepping}
     for part in parts:
         missed = [getattr(k, "disp", k).py_func.__name__ for k in warm[part](m) if not compiled(k)]
         if missed:
@@ -84,7 +91,27 @@ def _ekf(m) -> list:
                            [kernels.predict_step, kernels.ins_update_step, kernels.update_step])
 
 
-def _autopilot(m) -> list:
+def _pch_observers(m) -> list:
+    from autopilot.observers import predict
+    from autopilot.observers.fused import FusedObserver
+    from autopilot.observers.pch import PCHObserver, PCHObserverGains
+    z = np.zeros(6)
+
+    def each_once() -> None:
+        PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
+        FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
+    return _call_wait_call(each_once, [predict.pch_advance, predict.fused_tick])
+
+
+def _lyapunov(m) -> list:
+    from autopilot.observers import predict
+    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
+    z = np.zeros(6)
+    return _call_wait_call(lambda: LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z),
+                           [predict.lyapunov_advance])
+
+
+def _laws(m) -> list:
     from autopilot import actuation_kernel
     from autopilot.allocation import PriorityAllocator
     from autopilot.control import pch_kernel, underactuated_kernel
@@ -93,15 +120,10 @@ def _autopilot(m) -> list:
     from autopilot.control.underactuated import UnderactuatedGains, UnderactuatedPCH
     from autopilot.control.underactuated_bounded import BoundedUnderactuatedPCH
     from autopilot.guidance.trajectories import Reference
-    from autopilot.observers import predict
-    from autopilot.observers.fused import FusedObserver
-    from autopilot.observers.lyapunov import LyapunovGains, LyapunovObserver
-    from autopilot.observers.pch import PCHObserver, PCHObserverGains
     z = np.zeros(6)
     law = BoundedUnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
     pch = PCHController(m, PCHGains(np.ones(6), np.ones(6)))
     thesis = UnderactuatedPCH(m, UnderactuatedGains(1.0, 10.0, np.zeros(6)))
-
     thr = m.params.thrusters
     alloc = PriorityAllocator(thr, [0, 2, 4, 5])
     act, lag = Actuation(thr, False, alloc), ThrusterLag(thr, 0.02)
@@ -109,15 +131,11 @@ def _autopilot(m) -> list:
     def each_once() -> None:
         act.actuate(z, lag)
         alloc(z)
-        PCHObserver(m, PCHObserverGains(), z).update(0.02, [], z)
-        FusedObserver(PCHObserver(m, PCHObserverGains(), z)).update(0.02, [], z)
-        LyapunovObserver(m, LyapunovGains(), z).update(0.02, [], z)
         law.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         pch.step(0.0, z, z, Reference(z, z, z, z), 0.02)
         thesis.step(0.0, z, z, Reference(z, z, z, z), 0.02)
     return _call_wait_call(each_once, [actuation_kernel.actuate, actuation_kernel.priority_forces,
-                                       predict.pch_advance, predict.fused_tick,
-                                       predict.lyapunov_advance, underactuated_kernel.bounded_step,
+                                       underactuated_kernel.bounded_step,
                                        underactuated_kernel.thesis_step, pch_kernel.pch_step])
 
 
@@ -143,11 +161,25 @@ def _backstepping(m) -> list:
 
 
 def share(parts: tuple[str, ...], jobs: int) -> list[list[str]]:
-    """The parts per job: longest first (``COLD_S``), each to the job with the least so far."""
-    out: list[list[str]] = [[] for _ in range(min(jobs, len(parts)))]
-    for part in sorted(parts, key=lambda q: -COLD_S[q]):
-        min(out, key=lambda j: sum(COLD_S[q] for q in j)).append(part)
-    return out
+    """The parts per job so that the longest job is the shortest it can be (``COLD_S``; every
+    assignment of a handful of parts is tried), each job's parts in ``PARTS`` order, the
+    longest job first."""
+    parts = tuple(q for q in PARTS if q in parts)
+    n = min(jobs, len(parts))
+    best: list[list[str]] | None = None
+    for assign in itertools.product(range(n), repeat=len(parts)):
+        out = [[q for q, j in zip(parts, assign) if j == k] for k in range(n)]
+        if any(not job for job in out):
+            continue
+        out.sort(key=lambda job: -sum(COLD_S[q] for q in job))
+        if best is None or _load(out) < _load(best):
+            best = out
+    return best or []
+
+
+def _load(jobs: list[list[str]]) -> tuple[float, ...]:
+    """The jobs' seconds, longest first (compared in that order: the longest decides)."""
+    return tuple(sorted((sum(COLD_S[q] for q in job) for job in jobs), reverse=True))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="only this part's kernels (repeatable; default: all)")
     ap.add_argument("--jobs", type=int, default=1,
                     help="compile the parts in this many processes at once (default 1; 2 on two "
-                         "cores: about 14 s instead of 25 s on a cold cache here)")
+                         "cores: about 14.5 s instead of 26 s on a cold cache here)")
     args = ap.parse_args(argv)
     parts = tuple(args.part or PARTS)
     if args.jobs < 1:
