@@ -2,7 +2,9 @@
 
 1. Lockstep real-time factor of the 800 s ch5_spiral run with the fused observer (output
    feedback: the processes only see sensors) over zenoh and over CAN frames, as a ratio to
-   the in-process batch run of the same scenario measured in this invocation.
+   the in-process batch run of the same scenario measured in this invocation, with the CPU
+   both processes used per tick; over zenoh also without and with the waits' polling
+   (``--spin-us``, alternated pairs: ``--spin-pairs``).
 2. Realtime: sensor -> command latency (INS sample published by the plant -> the first
    command that could use it arrives back at the plant) at 50 Hz.
 3. Realtime: the autopilot loop at 50, 200 and 400 Hz, and at 400 Hz with the loop at
@@ -63,6 +65,11 @@ def main() -> None:
                     help="lockstep over zenoh with and without the MCAP logs, N alternated pairs "
                          "(the cost per pair and the median are printed; default 1)")
     ap.add_argument("--no-can", action="store_true", help="lockstep: skip the CAN run")
+    ap.add_argument("--spin-pairs", type=int, default=1, metavar="N",
+                    help="lockstep over zenoh without and with the waits' polling (--spin-us), N "
+                         "alternated pairs (default 1; 0: none)")
+    ap.add_argument("--spin-us", type=float, default=200.0, metavar="US",
+                    help="the polling of the spin runs (default 200)")
     ap.add_argument("--rt-mcap-compare", action="store_true",
                     help="realtime: add the 400 Hz run with --no-mcap (npz chunks instead)")
     ap.add_argument("--compare-with", type=Path, default=None, metavar="DIR",
@@ -75,7 +82,8 @@ def main() -> None:
         over["reference"] = {"t_ramp": min(60.0, args.duration / 4)}
     tmp = Path(tempfile.mkdtemp(prefix="bench_hil_"))
     if not args.rt_only:
-        lockstep(con, over, args.duration, tmp, args.mcap_pairs, not args.no_can)
+        lockstep(con, over, args.duration, tmp, args.mcap_pairs, not args.no_can, args.spin_pairs,
+                 args.spin_us)
     if not args.lockstep_only:
         realtime(con, args.rt_duration, args.load, tmp, args.compare_with, args.rt_priority,
                  args.rt_mcap_compare)
@@ -83,7 +91,7 @@ def main() -> None:
 
 
 def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 1,
-             can: bool = True) -> None:
+             can: bool = True, spin_pairs: int = 1, spin_us: float = 200.0) -> None:
     """Lockstep over zenoh and CAN beside the in-process batch run and beside the floor of
     each transport: two empty hops per tick (``auv/bus/pingpong.py``: a ping-pong of empty
     messages between two processes over the same transport), measured just before the run.
@@ -106,24 +114,29 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 
 
     t = Table(title=f"process stack, ch5_spiral + fused observer ({duration:g} s, {ticks} ticks, "
                     "lockstep)")
-    for c in ("run", "wall [s]", "factor", "/ batch", "ms/tick", "transport ms/tick",
+    for c in ("run", "wall [s]", "factor", "/ batch", "ms/tick", "CPU ms/tick", "transport ms/tick",
               "floor ms p50 / mean", "floor-bound", "plant work / wait, ap busy [ms]", "RMS [m]"):
         t.add_column(c, justify="right")
     t.add_row("batch", f"{wall_batch:.1f}", f"{rtf_batch:.1f}x", "1", f"{tick_batch:.3f}",
-              "", "", "", "", f"{closed_loop_metrics(sc, res)['rms_pos_error_m']:.3f}")
+              "", "", "", "", "", f"{closed_loop_metrics(sc, res)['rms_pos_error_m']:.3f}")
     mcap_cost: dict[str, list[float]] = {}               # run -> ms per tick (MCAP on / off)
-    runs = [("zenoh", []), ("zenoh", ["--no-mcap"])] * max(pairs, 1) + ([("can", [])] if can else [])
+    # (name, transport, extra flags of both processes); the waits' polling is set explicitly,
+    # so that the rows do not depend on the machine's load at the start (``--spin-us``)
+    no_spin, spin = ["--spin-us", "0"], ["--spin-us", f"{spin_us:g}"]
+    runs = [("zenoh", "zenoh", no_spin), ("zenoh --no-mcap", "zenoh", no_spin + ["--no-mcap"])] * max(pairs, 1)
+    if spin_pairs:
+        runs += [("zenoh", "zenoh", no_spin), (f"zenoh, spin {spin_us:g} us", "zenoh", spin)] * spin_pairs
+    runs += [("can", "can", no_spin)] if can else []
     floors: dict[str, dict] = {}
-    for i, (transport, extra) in enumerate(runs):
-        name = transport + (" --no-mcap" if extra else "")
+    for i, (name, transport, extra) in enumerate(runs):
         if transport not in floors:
             floors[transport] = measure(transport, n=500, repeats=4, log_dir=tmp)
         floor = floors[transport]
-        out = tmp / f"lockstep_{transport}{'_nomcap' if extra else ''}_{i}"
+        out = tmp / f"lockstep_{name.replace(' ', '_').replace(',', '')}_{i}"
         rcs = launch(SC, out, transport, "lockstep", over, timeout=duration * 2 + 300, echo=con.print,
                      extra_plant=extra, extra_autopilot=extra)
         if rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
-            t.add_row(name, "failed", str(rcs), *[""] * 7)
+            t.add_row(name, "failed", str(rcs), *[""] * 8)
             continue
         m = collect(sc, out)["metrics"]
         ps, ast = stats(out)
@@ -132,17 +145,19 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 
         bound = period / (tick_batch + floor["mean_ms"])
         split = (f"{ps['lockstep_work_ms']['mean']:.3f} / {ps['lockstep_wait_ms']['mean']:.3f}, "
                  f"{ast['lockstep_busy_ms']['mean']:.3f}")
-        if transport == "zenoh":
+        if transport == "zenoh" and i < 2 * max(pairs, 1):
             mcap_cost.setdefault(name, []).append(per_tick)
+        cpu = 1e3 * (ps["cpu_time_s"] + ast["loop_cpu_s"]) / max(n, 1)     # both processes
         t.add_row(name, f"{ps['wall_time_s']:.1f}", f"{ps['real_time_factor']:.1f}x",
-                  f"{ps['real_time_factor'] / rtf_batch:.2f}", f"{per_tick:.3f}",
+                  f"{ps['real_time_factor'] / rtf_batch:.2f}", f"{per_tick:.3f}", f"{cpu:.3f}",
                   f"{per_tick - tick_batch:.3f}", f"{floor['p50_ms']:.3f} / {floor['mean_ms']:.3f}",
                   f"{bound:.1f}x", split, f"{m['rms_pos_error_m']:.3f}")
     con.print(t)
     con.print("transport ms/tick: ms/tick minus the batch run's. floor: 2 empty hops (auv/bus/pingpong.py, "
               "measured just before the run); floor-bound: the factor with the batch compute plus the "
               "floor's mean. plant work: command in -> next tick out; wait: tick out -> command in; "
-              "ap busy: tick in -> command out (means)")
+              "ap busy: tick in -> command out (means). CPU: both processes' loops, all their threads. "
+              "spin: each wait polls that long before it sleeps (--spin-us; the other rows 0)")
     if len(mcap_cost) == 2:                       # the processes' MCAP logs (auv/hil/mcap_log.py)
         shares = []
         for on, off in zip(mcap_cost["zenoh"], mcap_cost["zenoh --no-mcap"]):

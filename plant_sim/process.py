@@ -188,13 +188,15 @@ class PlantProcess:
         pa = self.pa
         self.handshake(pa.ready_timeout)
         self.t0 = self._start()
-        log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s")
+        log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s"
+                  + (f", waits poll {pa.spin_s * 1e6:.0f} us" if pa.spin_s > 0 else ""))
         self._apply_events()                 # events at the start time act on the first step
         self._record()
         wall0, cpu0 = time.perf_counter(), time.process_time()
         self.diverged = None
         try:
             if pa.clock == "lockstep":
+                self.inbox.spin_s = pa.spin_s            # after the handshake: only the ticks' waits
                 self._lockstep()
             else:
                 self._realtime(self.t0)
@@ -220,6 +222,8 @@ class PlantProcess:
             "paced_s": self._pacer.waited_s if self._pacer is not None else 0.0,
             "lockstep_wait_ms": histogram_ms(self.lockstep_wait),
             "lockstep_work_ms": histogram_ms(self.lockstep_work),
+            "lockstep_spin_us": round(self.pa.spin_s * 1e6, 3), "spins": self.inbox.spins,
+            "spin_misses": self.inbox.spin_misses,
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k], "burst_dropped": s.n_burst_dropped,
                             "outage": s.n_outage, "outage_lost": s.n_outage_lost,

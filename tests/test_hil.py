@@ -20,6 +20,7 @@ import psutil
 import pytest
 
 from auv.batch.closed_loop import run_closed_loop
+from auv.bus.inbox import spin_default
 from auv.scenario import load_scenario
 from auv.hil.launcher import free_port, launch
 from auv.hil.log import read_log
@@ -63,19 +64,25 @@ def no_stack_processes(pids: list[int]) -> bool:
 # 1. Lockstep: the same computation as the in-process run --------------------------------
 def test_lockstep_with_the_bounded_law_is_bit_identical_to_the_batch_run(tmp_path):
     """The bounded form keeps state in guidance (path clock, LOS angle filter): the process
-    runs it as batch does, to the bit."""
+    runs it as batch does, to the bit; here with the waits polling 200 µs before they sleep
+    (``--spin-us``; the other lockstep tests run the default, 0 on this 2-core machine)."""
     over = {**SHORT, "controller": {"form": "bounded"}}
-    run_stack(tmp_path, over=over)
-    _, al, _, _ = logs(tmp_path)
+    spin = ["--spin-us", "200"]
+    run_stack(tmp_path, over=over, extra_plant=spin, extra_autopilot=spin)
+    _, al, ps, ast = logs(tmp_path)
     _, res = batch(over)
     assert np.array_equal(al["u_cmd"], res.log["u_cmd"])
     assert np.array_equal(al["path_slip"], res.log["path_slip"])
     assert np.array_equal(al["eta_d"], res.log["eta_d"])            # the filtered LOS angles
+    for st in (ps, ast):                                            # the waits polled
+        assert st["lockstep_spin_us"] == 200.0 and st["spins"] + st["spin_misses"] > 100, st
+    assert 0 < ast["loop_cpu_s"] <= 1.05 * ast["loop_wall_s"] * len(os.sched_getaffinity(0))
 
 
 def test_lockstep_over_zenoh_is_bit_identical_to_the_batch_run(tmp_path):
     run_stack(tmp_path)
     pl, al, ps, ast = logs(tmp_path)
+    assert ps["lockstep_spin_us"] == spin_default(len(os.sched_getaffinity(0)))   # the default
     _, res = batch(SHORT)
     assert pl["x"].shape == plant_states(res).shape
     assert np.array_equal(pl["x"], plant_states(res))              # every plant step, every state
@@ -98,17 +105,19 @@ def test_a_paced_lockstep_run_keeps_to_its_speedup_and_is_bit_identical_to_the_b
 
 
 @pytest.mark.parametrize("args", [["--speedup", "0"], ["--speedup", "nan"],
-                                  ["--speedup", "2", "--clock", "realtime"]])
-def test_a_speedup_that_cannot_pace_is_refused_before_anything_starts(args, capsys):
+                                  ["--speedup", "2", "--clock", "realtime"],
+                                  ["--spin-us", "-1"], ["--spin-us", "6000"], ["--spin-us", "nan"]])
+def test_a_speedup_or_a_spin_that_cannot_be_used_is_refused_before_anything_starts(args, capsys):
     from auv.hil.launcher import main as hil_main
     from auv.hil.run import main as run_main
+    flag = args[0]
     assert hil_main([str(SC), *args]) == 2
-    assert "--speedup" in capsys.readouterr().out
+    assert flag in capsys.readouterr().out
     assert run_main([str(ROOT / "configs" / "missions" / "harbour_box.yaml"), *args]) == 2
-    assert "--speedup" in capsys.readouterr().out
+    assert flag in capsys.readouterr().out
     plant = subprocess.run([sys.executable, "-m", "plant_sim", str(SC), *args], capture_output=True,
                            text=True, timeout=60)
-    assert plant.returncode == 2 and "--speedup" in plant.stderr
+    assert plant.returncode == 2 and flag in plant.stderr
 
 
 def test_a_speedup_so_slow_that_the_ticks_would_look_like_sensor_loss_is_refused():

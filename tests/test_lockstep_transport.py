@@ -165,6 +165,42 @@ def test_inbox_with_wake_on_waits_for_the_tick_not_for_the_samples_before_it():
     assert 0.15 < time.monotonic() - t0 < 2.0
 
 
+def test_a_spinning_wait_returns_what_comes_during_the_spin_and_sleeps_after_it():
+    """``spin_s``: a wait polls that long, then sleeps as before; the tick that comes while it
+    polls (or after, while it sleeps) ends the wait with the samples before it; a wait that
+    polled all of it is counted as a miss; a drain without a timeout never polls."""
+    c = wire.Codec()
+    box = Inbox(c, wake_on=("tick",))
+    box.spin_s = 0.5
+
+    def feed(delay: float, t: float, k: int):
+        time.sleep(delay)
+        box.put("ins", c.encode(ins(t - 0.02), k))
+        box.put("tick", c.encode(tick(t, k), k))
+
+    for delay, t, k, spun, missed in ((0.01, 1.0, 1, 1, 0), (0.7, 2.0, 2, 1, 1)):
+        th = threading.Thread(target=feed, args=(delay, t, k))
+        t0 = time.monotonic()
+        th.start()
+        try:
+            got = box.drain(timeout=5.0)
+            waited = time.monotonic() - t0
+        finally:
+            th.join()
+        assert [m.kind for m in got] == ["ins", "tick"] and delay <= waited < delay + 2.0, waited
+        assert (box.spins, box.spin_misses) == (spun, missed)
+    t0 = time.monotonic()
+    assert box.drain(timeout=0.05) == [] and (box.spins, box.spin_misses) == (1, 2)
+    assert 0.04 < time.monotonic() - t0 < 1.0          # the timeout bounds the poll too
+    assert box.drain() == [] and (box.spins, box.spin_misses) == (1, 2)    # no wait: no poll
+
+
+def test_the_default_spin_needs_four_cpus():
+    from auv.bus.inbox import spin_default
+    assert spin_default(1) == spin_default(2) == spin_default(3) == 0.0
+    assert spin_default(4) == spin_default(64) == 200.0 and spin_default(8, 50.0) == 50.0
+
+
 # -- the CAN codec: cantools is the reference ----------------------------------------------
 @pytest.mark.parametrize("n_thr", [3, 4, 8])
 def test_fast_can_frames_are_cantools_own_for_every_message(rng, n_thr):

@@ -88,7 +88,7 @@ class AutopilotProcess:
         self.mav_polls = 0
         self._mav_polled = -math.inf                   # monotonic s of the last poll
         self._mav_poll_every = MAV_POLL_LOCKSTEP_S if pa.clock == "lockstep" else 0.0
-        self._loop_cpu = (0.0, 0.0)                    # realtime: process CPU s, wall s of the loop
+        self._loop_cpu = (0.0, 0.0)                    # process CPU s, wall s of the loop
         self.stalls: StallMeter | None = None
         self.sensor_timeout = sensor_timeout
         self.lockstep_wait = lockstep_wait
@@ -349,10 +349,16 @@ class AutopilotProcess:
             quiet_gc()                                 # after the warm-up, before the loop
         self.handshake(self.pa.ready_timeout)
         log_event("autopilot", f"start: {self.pa.clock}, {self.pa.transport.kind}, "
-                  f"{1 / self.period:g} Hz")
+                  f"{1 / self.period:g} Hz" + (f", waits poll {self.pa.spin_s * 1e6:.0f} us"
+                                               if self.pa.spin_s > 0 else ""))
         self.last_sensor_wall = time.monotonic()
         if self.pa.clock == "lockstep":
-            self._lockstep()
+            self.inbox.spin_s = self.pa.spin_s         # after the handshake: only the ticks' waits
+            c0, w0 = time.process_time(), time.monotonic()
+            try:
+                self._lockstep()
+            finally:
+                self._loop_cpu = (time.process_time() - c0, time.monotonic() - w0)
         else:
             self._realtime()
 
@@ -458,7 +464,8 @@ class AutopilotProcess:
                "log": {**self.log.stats(), "error": log_error},
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits, "lockstep_busy_ms": histogram_ms(self.lockstep_busy),
-               "lockstep_missing": self.lockstep_missing, "unexpected_ticks": self.unexpected_ticks,
+               "lockstep_missing": self.lockstep_missing, "lockstep_spin_us": round(self.pa.spin_s * 1e6, 3),
+               "spins": self.inbox.spins, "spin_misses": self.inbox.spin_misses, "unexpected_ticks": self.unexpected_ticks,
                "command_resends": self.command_resends, "tx_errors": self._publish.errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault, "mav_errors": self.mav_errors,

@@ -15,10 +15,12 @@ A payload on a carrier topic holds several messages (a lockstep tick with the sa
 carries, ``wire.CARRIES``): each is checked and counted under its own kind, and the good ones
 are queued together. ``wake_on`` names the kinds whose arrival ends a ``drain`` wait (a
 lockstep loop waits for its tick or command, not for each sample before it); the wait is a C
-queue, so a wake costs one futex, not a Python condition variable.
+queue, so a wake costs one futex, not a Python condition variable. ``spin_s`` > 0 (lockstep
+loops with cores to spare, ``spin_default``): a wait first polls that long before it sleeps.
 """
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -54,6 +56,11 @@ class Inbox:
         self._lock = threading.Lock()
         self.stats: dict[str, TopicStats] = {}
         self._last: dict[str, tuple[float, int]] = {}    # kind -> (t, seq) of the newest accepted
+        # s a waiting drain polls (yielding the core between polls) before it sleeps: a lockstep
+        # loop whose answer comes within it wakes on a core that stayed busy (``spin_default``)
+        self.spin_s = 0.0
+        self.spins = 0                           # waits that ended while polling
+        self.spin_misses = 0                     # waits that polled all of spin_s, then slept
 
     def _stats(self, kind: str) -> TopicStats:
         st = self.stats.get(kind)
@@ -122,6 +129,8 @@ class Inbox:
         out: list[tuple[float, Any]] = []
         wake, q = self._wake, self._q
         end = time.monotonic() + timeout if timeout > 0 else 0.0
+        if self.spin_s > 0 and timeout > 0 and wake.empty():
+            self._spin(min(self.spin_s, timeout))
         while True:
             if timeout > 0 and wake.empty():             # nothing that ends a wait is queued
                 left = end - time.monotonic()
@@ -140,6 +149,19 @@ class Inbox:
             if out or timeout <= 0 or time.monotonic() >= end:
                 return out
 
+    def _spin(self, spin_s: float) -> None:
+        """Poll for a waking batch for up to ``spin_s``, giving the core to any other thread
+        between polls (``os.sched_yield`` releases the GIL, so the transport's thread that
+        delivers the batch runs at once)."""
+        wake, clock, yield_ = self._wake, time.perf_counter, os.sched_yield
+        until = clock() + spin_s
+        while wake.empty():
+            if clock() >= until:
+                self.spin_misses += 1
+                return
+            yield_()
+        self.spins += 1
+
     def counters(self) -> dict[str, dict[str, int]]:
         with self._lock:
             return {k: {"ok": s.ok, **dict(s.bad)} for k, s in sorted(self.stats.items())}
@@ -147,3 +169,13 @@ class Inbox:
     def dropped(self) -> int:
         with self._lock:
             return sum(s.dropped for s in self.stats.values())
+
+
+def spin_default(cpus: int, spin_us: float = 200.0) -> float:
+    """µs a lockstep loop's waits poll before they sleep, by default: ``spin_us`` on a machine
+    of 4 or more usable CPUs (the two processes and their transport threads each have a core
+    while the other side computes), else 0. On the 2-core machine, idle, 200 µs made a lockstep
+    tick 10-16 % faster for 33 % more CPU (``benchmarks/bench_hil.py``); with its cores taken
+    (a test run on three workers) that CPU would be taken from the other processes, so there
+    it is only what ``--spin-us`` asks."""
+    return float(spin_us) if cpus >= 4 else 0.0

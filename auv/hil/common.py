@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from auv.bus.inbox import spin_default
 from auv.bus.transport import TRANSPORTS, TransportConfig
 from auv.scenario import Scenario, load_scenario
 from auv.vehicle.config import ConfigError
@@ -29,6 +31,7 @@ class ProcessArgs:
     cmd_timeout: float = 0.5
     truth_every: int = 20
     speedup: float | None = None      # lockstep: at most this many times real time (plant)
+    spin_s: float = 0.0               # lockstep: s a wait polls before it sleeps (Inbox.spin_s)
 
 
 def add_process_args(ap: argparse.ArgumentParser, listen_default: bool) -> None:
@@ -45,6 +48,10 @@ def add_process_args(ap: argparse.ArgumentParser, listen_default: bool) -> None:
     ap.add_argument("--overrides", default="{}", help="JSON object merged into the scenario")
     ap.add_argument("--ready-timeout", type=float, default=60.0, help="s to wait for the peer process")
     ap.add_argument("--chunk-rows", type=int, default=2000, help="rows per log chunk on disk")
+    ap.add_argument("--spin-us", type=float, default=None, metavar="US",
+                    help="lockstep: µs each wait for the other process polls (yielding the core) "
+                         "before it sleeps, 0..5000: a tick 10-16 %% faster at 200 for a third more "
+                         "CPU on two idle cores (default: 200 on 4 or more CPUs, else 0)")
     ap.set_defaults(listen=listen_default)
 
 
@@ -76,9 +83,18 @@ def load_for_process(args: argparse.Namespace, role: str,
     except (ConfigError, ValueError) as exc:
         print(f"{role}: config error: {exc}", file=sys.stderr)
         return None
+    spin_us = getattr(args, "spin_us", None)
+    if (msg := spin_error(spin_us)) is not None:
+        print(f"{role}: config error: --spin-us {msg}", file=sys.stderr)
+        return None
     out = args.out or Path("runs") / f"{sc.name}-hil"
     out.mkdir(parents=True, exist_ok=True)
-    return ProcessArgs(sc, tc, args.clock, out, args.ready_timeout, args.chunk_rows)
+    if args.clock != "lockstep":
+        spin_us = 0.0
+    elif spin_us is None:
+        spin_us = spin_default(len(os.sched_getaffinity(0)))
+    return ProcessArgs(sc, tc, args.clock, out, args.ready_timeout, args.chunk_rows,
+                       spin_s=spin_us * 1e-6)
 
 
 def check_hil_scenario(sc: Scenario) -> None:
@@ -141,6 +157,13 @@ class GuardedSender:
         self.errors += 1
         if self.errors == 1:
             log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")
+
+
+def spin_error(spin_us: float | None) -> str | None:
+    """Why ``--spin-us`` cannot be used as given (None: it can): 0..5000 µs."""
+    if spin_us is None or 0.0 <= spin_us <= 5000.0:
+        return None
+    return f"must be within 0..5000 µs, got {spin_us:g}"
 
 
 def speedup_error(speedup: float | None, clock: str) -> str | None:

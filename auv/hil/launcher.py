@@ -26,7 +26,7 @@ from auv.batch.check import check_scenario
 
 from auv.record.live import LiveViewError, add_live_args, live_args
 
-from .common import CLOCKS, check_hil_scenario, speedup_error
+from .common import CLOCKS, check_hil_scenario, speedup_error, spin_error
 
 DEFAULT_OBSERVER = {"sensors": "../sensors/default.yaml",
                     "observer": {"type": "fused", "feedback": "estimate"}}
@@ -198,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speedup", type=float, default=None, metavar="X",
                     help="lockstep: at most X times real time (default: as fast as the processes go)")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--spin-us", type=float, default=None, metavar="US",
+                    help="lockstep: µs each process's waits poll before they sleep (0..5000; "
+                         "default: 200 on 4 or more CPUs, else 0; see the processes' --help)")
     add_live_args(ap)
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -219,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if (msg := speedup_error(args.speedup, args.clock)) is not None:
         con.print(f"[red]--speedup:[/red] {msg}", soft_wrap=True)
+        return 2
+    if (msg := spin_error(args.spin_us)) is not None:
+        con.print(f"[red]--spin-us:[/red] {msg}", soft_wrap=True)
         return 2
     if args.observer:
         from auv.scenario import merge
@@ -254,8 +260,9 @@ def main(argv: list[str] | None = None) -> int:
                   "(layout: configs/foxglove/auv.json)")
     t0 = time.perf_counter()
     pace = ["--speedup", f"{args.speedup!r}"] if args.speedup is not None else []
+    spin = ["--spin-us", f"{args.spin_us!r}"] if args.spin_us is not None else []
     rcs = launch(args.scenario, out, args.transport, args.clock, over, timeout, args.rate,
-                 extra_plant=pace, extra_autopilot=live, echo=con.print)
+                 extra_plant=pace + spin, extra_autopilot=live + spin, echo=con.print)
     wall = time.perf_counter() - t0
     if rcs.get("interrupted") or rcs.get("plant") != 0 or rcs.get("autopilot") != 0:
         con.print(f"[red]process run failed[/red]: {rcs}; see {out}/plant.log and autopilot.log")
