@@ -75,7 +75,7 @@ def main() -> None:
     ap.add_argument("--compare-with", type=Path, default=None, metavar="DIR",
                     help="a checkout of older code: its 400 Hz realtime run is added as 'before'")
     args = ap.parse_args()
-    con = Console(width=120)
+    con = Console(width=150)           # the lockstep table has 11 columns
     over = {**FUSED, "duration": args.duration}
     if args.duration < 800:
         over["t_metrics_end"] = None
