@@ -120,15 +120,16 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 
     t.add_row("batch", f"{wall_batch:.1f}", f"{rtf_batch:.1f}x", "1", f"{tick_batch:.3f}",
               "", "", "", "", "", f"{closed_loop_metrics(sc, res)['rms_pos_error_m']:.3f}")
     mcap_cost: dict[str, list[float]] = {}               # run -> ms per tick (MCAP on / off)
-    # (name, transport, extra flags of both processes); the waits' polling is set explicitly,
-    # so that the rows do not depend on the machine's load at the start (``--spin-us``)
+    # (name, transport, extra flags of both processes, pair group); the waits' polling is set
+    # explicitly, so that the rows do not depend on the machine they run on (``--spin-us``)
     no_spin, spin = ["--spin-us", "0"], ["--spin-us", f"{spin_us:g}"]
-    runs = [("zenoh", "zenoh", no_spin), ("zenoh --no-mcap", "zenoh", no_spin + ["--no-mcap"])] * max(pairs, 1)
-    if spin_pairs:
-        runs += [("zenoh", "zenoh", no_spin), (f"zenoh, spin {spin_us:g} us", "zenoh", spin)] * spin_pairs
-    runs += [("can", "can", no_spin)] if can else []
+    runs = [("zenoh", "zenoh", no_spin, "mcap"),
+            ("zenoh --no-mcap", "zenoh", no_spin + ["--no-mcap"], "mcap")] * max(pairs, 1)
+    runs += [("zenoh", "zenoh", no_spin, "spin"),
+             (f"zenoh, spin {spin_us:g} us", "zenoh", spin, "spin")] * spin_pairs
+    runs += [("can", "can", no_spin, "")] if can else []
     floors: dict[str, dict] = {}
-    for i, (name, transport, extra) in enumerate(runs):
+    for i, (name, transport, extra, group) in enumerate(runs):
         if transport not in floors:
             floors[transport] = measure(transport, n=500, repeats=4, log_dir=tmp)
         floor = floors[transport]
@@ -145,7 +146,7 @@ def lockstep(con: Console, over: dict, duration: float, tmp: Path, pairs: int = 
         bound = period / (tick_batch + floor["mean_ms"])
         split = (f"{ps['lockstep_work_ms']['mean']:.3f} / {ps['lockstep_wait_ms']['mean']:.3f}, "
                  f"{ast['lockstep_busy_ms']['mean']:.3f}")
-        if transport == "zenoh" and i < 2 * max(pairs, 1):
+        if group == "mcap":
             mcap_cost.setdefault(name, []).append(per_tick)
         cpu = 1e3 * (ps["cpu_time_s"] + ast["loop_cpu_s"]) / max(n, 1)     # both processes
         t.add_row(name, f"{ps['wall_time_s']:.1f}", f"{ps['real_time_factor']:.1f}x",

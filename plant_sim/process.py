@@ -37,7 +37,7 @@ from auv.bus.transport import open_transport
 from auv.bus.wire import AUTOPILOT, END, PLANT, READY, SAMPLE_KINDS, START, Codec, Control, Tick
 from auv.hil.clock import DeadlineScheduler, Histogram, Pacer
 from auv.hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
-                        load_for_process, log_event, speedup_error)
+                        load_for_process, log_event, speedup_error, spin_note)
 from auv.progname import prog_name
 from auv.hil.log import ChunkedLog, NullLog
 from auv.hil.mcap_log import add_mcap_args, open_recorder
@@ -189,7 +189,7 @@ class PlantProcess:
         self.handshake(pa.ready_timeout)
         self.t0 = self._start()
         log_event("plant", f"start: {pa.clock}, {pa.transport.kind}, {self.sc.duration:g} s"
-                  + (f", waits poll {pa.spin_s * 1e6:.0f} us" if pa.spin_s > 0 else ""))
+                  f"{spin_note(pa.spin_s)}")
         self._apply_events()                 # events at the start time act on the first step
         self._record()
         wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -222,8 +222,7 @@ class PlantProcess:
             "paced_s": self._pacer.waited_s if self._pacer is not None else 0.0,
             "lockstep_wait_ms": histogram_ms(self.lockstep_wait),
             "lockstep_work_ms": histogram_ms(self.lockstep_work),
-            "lockstep_spin_us": round(self.pa.spin_s * 1e6, 3), "spins": self.inbox.spins,
-            "spin_misses": self.inbox.spin_misses,
+            **self.inbox.spin_stats(),
             "sensors": {k: {"rate_hz": s.rate_hz, "measured": s.n_measured, "dropped": s.n_dropped,
                             "published": self.published[k], "burst_dropped": s.n_burst_dropped,
                             "outage": s.n_outage, "outage_lost": s.n_outage_lost,

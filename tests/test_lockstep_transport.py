@@ -136,6 +136,19 @@ def test_random_corruption_of_tick_payloads_is_counted_never_raised(rng):
         assert m.kind in ("ins", "depth", "tick", "beacon", "gnss", "power")
 
 
+def drain_while(box: Inbox, feed, timeout: float = 5.0) -> tuple[list, float]:
+    """``box.drain(timeout)`` while a thread runs ``feed``: (messages, s waited); the thread
+    is joined, also when the drain fails."""
+    th = threading.Thread(target=feed)
+    t0 = time.monotonic()
+    th.start()
+    try:
+        got = box.drain(timeout=timeout)
+        return got, time.monotonic() - t0
+    finally:
+        th.join()
+
+
 def test_inbox_with_wake_on_waits_for_the_tick_not_for_the_samples_before_it():
     c = wire.Codec()
     for wake_on, early in ((("tick",), False), (None, True)):
@@ -146,14 +159,7 @@ def test_inbox_with_wake_on_waits_for_the_tick_not_for_the_samples_before_it():
             time.sleep(0.3)
             box.put("tick", c.encode(tick(1.0, 50), 1))
 
-        th = threading.Thread(target=feed)
-        t0 = time.monotonic()
-        th.start()
-        try:
-            got = box.drain(timeout=5.0)
-            waited = time.monotonic() - t0
-        finally:
-            th.join()
+        got, waited = drain_while(box, feed)
         if early:                     # any message ends the wait: the sample alone
             assert [m.kind for m in got] == ["ins"] and waited < 0.25, waited
         else:                         # the tick ends it, and everything queued comes with it
@@ -179,14 +185,7 @@ def test_a_spinning_wait_returns_what_comes_during_the_spin_and_sleeps_after_it(
         box.put("tick", c.encode(tick(t, k), k))
 
     for delay, t, k, spun, missed in ((0.01, 1.0, 1, 1, 0), (0.7, 2.0, 2, 1, 1)):
-        th = threading.Thread(target=feed, args=(delay, t, k))
-        t0 = time.monotonic()
-        th.start()
-        try:
-            got = box.drain(timeout=5.0)
-            waited = time.monotonic() - t0
-        finally:
-            th.join()
+        got, waited = drain_while(box, lambda: feed(delay, t, k))
         assert [m.kind for m in got] == ["ins", "tick"] and delay <= waited < delay + 2.0, waited
         assert (box.spins, box.spin_misses) == (spun, missed)
     t0 = time.monotonic()

@@ -29,7 +29,7 @@ from auv.bus.transport import open_transport
 from auv.bus.wire import AUTOPILOT, END, PLANT, READY, SAFE, SAMPLE_KINDS, START, Codec, Control
 from auv.hil.clock import DeadlineScheduler, Histogram, LoopStats, Pacer, quiet_gc, tune_thread
 from auv.hil.common import (GuardedSender, ProcessArgs, add_process_args, histogram_ms,
-                        load_for_process, log_event)
+                        load_for_process, log_event, spin_note)
 from auv.progname import prog_name
 from auv.hil.log import ChunkedLog, NullLog
 from auv.hil.mcap_log import add_mcap_args, open_recorder
@@ -349,8 +349,7 @@ class AutopilotProcess:
             quiet_gc()                                 # after the warm-up, before the loop
         self.handshake(self.pa.ready_timeout)
         log_event("autopilot", f"start: {self.pa.clock}, {self.pa.transport.kind}, "
-                  f"{1 / self.period:g} Hz" + (f", waits poll {self.pa.spin_s * 1e6:.0f} us"
-                                               if self.pa.spin_s > 0 else ""))
+                  f"{1 / self.period:g} Hz{spin_note(self.pa.spin_s)}")
         self.last_sensor_wall = time.monotonic()
         if self.pa.clock == "lockstep":
             self.inbox.spin_s = self.pa.spin_s         # after the handshake: only the ticks' waits
@@ -464,8 +463,8 @@ class AutopilotProcess:
                "log": {**self.log.stats(), "error": log_error},
                "transport": self.pa.transport.kind, "safe_events": self.safe_events,
                "lockstep_waits": self.lockstep_waits, "lockstep_busy_ms": histogram_ms(self.lockstep_busy),
-               "lockstep_missing": self.lockstep_missing, "lockstep_spin_us": round(self.pa.spin_s * 1e6, 3),
-               "spins": self.inbox.spins, "spin_misses": self.inbox.spin_misses, "unexpected_ticks": self.unexpected_ticks,
+               "lockstep_missing": self.lockstep_missing, **self.inbox.spin_stats(),
+               "unexpected_ticks": self.unexpected_ticks,
                "command_resends": self.command_resends, "tx_errors": self._publish.errors, "counters": self.ap.counters(),
                "rx": self.inbox.counters(), "faults": self.ap.ctrl.n_faults,
                "last_fault": self.ap.ctrl.last_fault, "mav_errors": self.mav_errors,

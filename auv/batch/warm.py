@@ -171,15 +171,14 @@ def share(parts: tuple[str, ...], jobs: int) -> list[list[str]]:
         out = [[q for q, j in zip(parts, assign) if j == k] for k in range(n)]
         if any(not job for job in out):
             continue
-        out.sort(key=lambda job: -sum(COLD_S[q] for q in job))
-        if best is None or _load(out) < _load(best):
-            best = out
+        out.sort(key=_seconds, reverse=True)
+        if best is None or [_seconds(j) for j in out] < [_seconds(j) for j in best]:
+            best = out                        # longest first: the longest job decides
     return best or []
 
 
-def _load(jobs: list[list[str]]) -> tuple[float, ...]:
-    """The jobs' seconds, longest first (compared in that order: the longest decides)."""
-    return tuple(sorted((sum(COLD_S[q] for q in job) for job in jobs), reverse=True))
+def _seconds(job: list[str]) -> float:
+    return sum(COLD_S[q] for q in job)
 
 
 def main(argv: list[str] | None = None) -> int:

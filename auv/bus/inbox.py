@@ -162,6 +162,12 @@ class Inbox:
             yield_()
         self.spins += 1
 
+    def spin_stats(self) -> dict[str, float | int]:
+        """The polling's figures for a stats file: µs per wait, waits that ended while polling,
+        waits that polled all of it."""
+        return {"lockstep_spin_us": round(self.spin_s * 1e6, 3), "spins": self.spins,
+                "spin_misses": self.spin_misses}
+
     def counters(self) -> dict[str, dict[str, int]]:
         with self._lock:
             return {k: {"ok": s.ok, **dict(s.bad)} for k, s in sorted(self.stats.items())}

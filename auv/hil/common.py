@@ -159,6 +159,23 @@ class GuardedSender:
             log_event(self.role, f"send error (counted): {type(exc).__name__}: {exc}")
 
 
+def add_spin_arg(ap: argparse.ArgumentParser) -> None:
+    """``--spin-us`` of a launcher (``auv hil``, ``auv run``), passed on to both processes."""
+    ap.add_argument("--spin-us", type=float, default=None, metavar="US",
+                    help="lockstep: µs each process's waits poll before they sleep (0..5000; "
+                         "default: 200 on 4 or more CPUs, else 0; see the processes' --help)")
+
+
+def spin_flags(spin_us: float | None) -> list[str]:
+    """The processes' ``--spin-us`` flag for a launcher's value (none when not given)."""
+    return [] if spin_us is None else ["--spin-us", f"{spin_us!r}"]
+
+
+def spin_note(spin_s: float) -> str:
+    """The start line's mention of the waits' polling (empty without it)."""
+    return f", waits poll {spin_s * 1e6:.0f} us" if spin_s > 0 else ""
+
+
 def spin_error(spin_us: float | None) -> str | None:
     """Why ``--spin-us`` cannot be used as given (None: it can): 0..5000 µs."""
     if spin_us is None or 0.0 <= spin_us <= 5000.0:

@@ -26,7 +26,7 @@ from auv.batch.check import check_scenario
 
 from auv.record.live import LiveViewError, add_live_args, live_args
 
-from .common import CLOCKS, check_hil_scenario, speedup_error, spin_error
+from .common import CLOCKS, add_spin_arg, check_hil_scenario, speedup_error, spin_error, spin_flags
 
 DEFAULT_OBSERVER = {"sensors": "../sensors/default.yaml",
                     "observer": {"type": "fused", "feedback": "estimate"}}
@@ -198,9 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speedup", type=float, default=None, metavar="X",
                     help="lockstep: at most X times real time (default: as fast as the processes go)")
     ap.add_argument("--no-plots", action="store_true")
-    ap.add_argument("--spin-us", type=float, default=None, metavar="US",
-                    help="lockstep: µs each process's waits poll before they sleep (0..5000; "
-                         "default: 200 on 4 or more CPUs, else 0; see the processes' --help)")
+    add_spin_arg(ap)
     add_live_args(ap)
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -260,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
                   "(layout: configs/foxglove/auv.json)")
     t0 = time.perf_counter()
     pace = ["--speedup", f"{args.speedup!r}"] if args.speedup is not None else []
-    spin = ["--spin-us", f"{args.spin_us!r}"] if args.spin_us is not None else []
+    spin = spin_flags(args.spin_us)
     rcs = launch(args.scenario, out, args.transport, args.clock, over, timeout, args.rate,
                  extra_plant=pace + spin, extra_autopilot=live + spin, echo=con.print)
     wall = time.perf_counter() - t0

@@ -36,7 +36,7 @@ from auv.batch.check import check_scenario
 
 from auv.record.live import add_live_args, live_args
 
-from .common import CLOCKS, check_hil_scenario, speedup_error, spin_error
+from .common import CLOCKS, add_spin_arg, check_hil_scenario, speedup_error, spin_error, spin_flags
 from .launcher import DEFAULT_OBSERVER, Children, _raise_interrupt, collect, free_port
 
 if TYPE_CHECKING:
@@ -239,9 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="lockstep: at most X times real time once the mission has started "
                          "(e.g. 1 or 5 to watch it in a ground station; default: as fast as the "
                          "processes go)")
-    ap.add_argument("--spin-us", type=float, default=None, metavar="US",
-                    help="lockstep: µs each process's waits poll before they sleep (0..5000; "
-                         "default: 200 on 4 or more CPUs, else 0; see the processes' --help)")
+    add_spin_arg(ap)
     add_live_args(ap)
     args = ap.parse_args(argv)
     from rich.console import Console
@@ -297,8 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         plant_extra = ["--mission", str(plan.plant_mission)] if plan.plant_mission is not None else []
         if args.speedup is not None:
             plant_extra += ["--speedup", f"{args.speedup!r}"]
-        spin = ["--spin-us", f"{args.spin_us!r}"] if args.spin_us is not None else []
-        plant_extra += spin
+        plant_extra += spin_flags(args.spin_us)
         kids.start("plant", py + ["plant_sim", *common, *plant_extra], out / "plant.log")
         key = ["--mavlink-key", str(args.key)] if args.key else []
         links = [a for g in args.gcs for a in ("--mavlink", g)]
