@@ -140,7 +140,7 @@ PORTO_LINGER = 20.0      # s; the 60 s float after the disarm is the harbour_box
 
 @pytest.fixture(scope="module")
 def porto(tmp_path_factory):
-    """``auv run porto.plan --linger 20 --gcs udpout:127.0.0.1:P``, once for the module, with
+    """``auv run porto.plan --linger 20 --spin-us 100 --gcs udpout:127.0.0.1:P``, once for the module, with
     MAVProxy listening on P (as it would for ArduPilot SITL's --out) when it is installed:
     it is asked for the vehicle, its mode, the mission the built-in station uploads, and a
     parameter, while the file is flown to the end. Returns what the tests check."""
@@ -158,7 +158,8 @@ def porto(tmp_path_factory):
     run = None
     try:
         run = subprocess.Popen([sys.executable, "-m", "auv.hil.run", str(f), "--out", str(tmp / "run"),
-                                "--timeout", "400", "--linger", f"{PORTO_LINGER:g}", *gcs],
+                                "--timeout", "400", "--linger", f"{PORTO_LINGER:g}", "--spin-us", "100",
+                                *gcs],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                start_new_session=True)
         if mp is not None:
@@ -193,6 +194,15 @@ def test_auv_run_flies_a_plan_file(porto):
     assert porto["rc"] == 0, porto["text"][-3000:]
     assert "mission completed" in porto["text"]
     check_porto_run(porto["out"], PORTO_LINGER)
+
+
+def test_auv_run_passes_its_spin_to_both_processes(porto):
+    """``--spin-us 100`` reaches the plant's and the autopilot's lockstep waits (100: not the
+    default on any machine), and both polled."""
+    assert porto["rc"] == 0, porto["text"][-3000:]
+    for name in ("plant_stats.json", "autopilot_stats.json"):
+        st = json.loads((porto["out"] / name).read_text())
+        assert st["lockstep_spin_us"] == 100.0 and st["spins"] + st["spin_misses"] > 100, (name, st)
 
 
 def test_mavproxy_joins_auv_run_of_a_plan_file_as_a_second_station(porto):

@@ -295,14 +295,15 @@ def main(argv: list[str] | None = None) -> int:
         plant_extra = ["--mission", str(plan.plant_mission)] if plan.plant_mission is not None else []
         if args.speedup is not None:
             plant_extra += ["--speedup", f"{args.speedup!r}"]
-        plant_extra += spin_flags(args.spin_us)
+        spin = spin_flags(args.spin_us)                  # both processes' waits
+        plant_extra += spin
         kids.start("plant", py + ["plant_sim", *common, *plant_extra], out / "plant.log")
         key = ["--mavlink-key", str(args.key)] if args.key else []
         links = [a for g in args.gcs for a in ("--mavlink", g)]
         remote = ["--allow-remote"] if args.allow_remote else []
         hold = ["--prelaunch-realtime"] if args.clock == "lockstep" else []
         kids.start("autopilot", py + ["autopilot", *common, "--mavlink", f"udpin:127.0.0.1:{port}",
-                                      *links, *remote, "--origin", org, *key, *live, *hold],
+                                      *links, *remote, "--origin", org, *key, *live, *hold, *spin],
                    out / "autopilot.log")
         gkey = ["--key", str(args.key)] if args.key else []
         kids.start("ground", py + ["ground", "--connect", f"udpout:127.0.0.1:{port}", "--mission",
